@@ -1,0 +1,25 @@
+"""Generic numerics for periodic orbits of time-periodic vector fields.
+
+Knows nothing of birds or moths. A vector field is ``f(t, x, p)`` with ``x`` shaped
+``(..., n)`` (batched) and ``t`` broadcastable to ``x.shape[:-1]``.
+
+Modules
+-------
+integrate     fixed-step RK4, variational equations, finite-difference state-transition matrices
+shooting      multiple shooting + Levenberg–Marquardt with free parameters and extra conditions
+floquet       multipliers, exponents, eigenvectors, Liouville diagnostic
+averaging     direct and variation-of-constants (pullback) averaging, Lie brackets, trim
+continuation  secant-predictor / shooting-corrector continuation of periodic orbits
+"""
+
+from .continuation import ContinuationResult, continue_orbits
+from .floquet import FloquetResult, floquet, monodromy, transport
+from .integrate import Flow, fd_param_sensitivity, fd_stm, rk4, rk4_variational
+from .shooting import FixedCondition, MeanCondition, ShootingResult, shoot
+
+__all__ = [
+    "Flow", "rk4", "rk4_variational", "fd_stm", "fd_param_sensitivity",
+    "FloquetResult", "floquet", "monodromy", "transport",
+    "MeanCondition", "FixedCondition", "ShootingResult", "shoot",
+    "ContinuationResult", "continue_orbits",
+]

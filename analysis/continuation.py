@@ -1,0 +1,136 @@
+"""Natural-parameter continuation of periodic orbits (secant predictor, shooting corrector)."""
+
+from __future__ import annotations
+
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+from scipy.optimize import OptimizeResult
+
+from .shooting import shoot
+
+__all__ = ["ContinuationResult", "continue_orbits"]
+
+
+class ContinuationResult(OptimizeResult):
+    """Result of :func:`continue_orbits`.
+
+    Attributes
+    ----------
+    s : ndarray
+        Parameter values reached (requested values plus any inserted by step halving).
+    solutions : list of ShootingResult
+        One converged orbit per entry of ``s``.
+    multipliers : ndarray, shape (len(s), n)
+    success : bool
+        Every requested value was reached.
+    message : str
+        Why the branch stopped, if it did.
+    """
+
+
+def continue_orbits(
+    f: Callable,
+    T,
+    x_guess,
+    s_values: Sequence[float],
+    make_p: Callable,
+    *,
+    theta0=None,
+    max_halvings: int = 3,
+    progress: bool = False,
+    desc: str = "continuation",
+    **shoot_kwargs,
+) -> ContinuationResult:
+    """Follow a family of periodic orbits along a parameter ``s``.
+
+    Parameters
+    ----------
+    f, T : as in :func:`analysis.shooting.shoot`.
+    x_guess : array_like
+        Guess of the orbit at the first ``s`` (a point or all node points).
+    s_values : sequence of float
+        Parameter values in the order to visit (monotone).
+    make_p : callable
+        ``make_p(s) -> p``; with free parameters (``theta0`` given) ``make_p(s, θ) -> p``.
+    theta0 : array_like, optional
+        Initial free parameters (solved together with the orbit at every ``s``; pass the
+        matching ``conditions`` in ``shoot_kwargs``).
+    max_halvings : int
+        When the corrector fails, the step is halved up to this many times before the branch
+        is declared lost.
+    progress : bool
+        Show a progress bar (tqdm).
+    **shoot_kwargs
+        Passed to :func:`shoot` (``n_segments``, ``n_steps``, ``dfdx``, ``conditions``, ...).
+
+    Returns
+    -------
+    ContinuationResult
+        Stops cleanly, with ``success=False`` and a message, where the branch is lost (the
+        corrector does not converge even after step halving — e.g. near a fold, or where
+        periodic orbits cease to exist).
+    """
+    s_req = np.asarray(s_values, dtype=float)
+    if s_req.ndim != 1 or s_req.size < 1 or not np.all(np.isfinite(s_req)):
+        raise ValueError("s_values must be a non-empty finite 1-D sequence")
+    d = np.diff(s_req)
+    if d.size and not (np.all(d > 0) or np.all(d < 0)):
+        raise ValueError("s_values must be strictly monotone")
+    free = theta0 is not None
+
+    def solve(s, guess, th):
+        if free:
+            return shoot(f, T, guess, theta0=th, make_p=lambda t, s=s: make_p(s, t), **shoot_kwargs)
+        return shoot(f, T, guess, make_p(s), **shoot_kwargs)
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=s_req.size, desc=desc)
+    s_done, sols = [], []
+    message = "all parameter values reached"
+    ok = True
+    guess = np.asarray(x_guess, dtype=float)
+    th = None if not free else np.atleast_1d(np.asarray(theta0, dtype=float))
+    for target in s_req:
+        s_goal = target
+        halvings = 0
+        while True:
+            if len(sols) >= 2:
+                w = (s_goal - s_done[-1]) / (s_done[-1] - s_done[-2])
+                g = sols[-1].points + w * (sols[-1].points - sols[-2].points)
+                tg = None if not free else sols[-1].theta + w * (sols[-1].theta - sols[-2].theta)
+            elif sols:
+                g, tg = sols[-1].points, (sols[-1].theta if free else None)
+            else:
+                g, tg = guess, th
+            sol = solve(s_goal, g, tg)
+            if sol.success:
+                s_done.append(s_goal)
+                sols.append(sol)
+                if s_goal == target:
+                    break
+                s_goal = target  # the halved step worked: retry the full step
+                continue
+            if not sols or halvings >= max_halvings:
+                ok = False
+                prev = f"{s_done[-1]:.6g}" if s_done else "the start"
+                message = (
+                    f"branch lost between s = {prev} and s = {s_goal:.6g}: shooting did not converge "
+                    f"({sol.message}) after {halvings} step halving(s)"
+                )
+                break
+            halvings += 1
+            s_goal = 0.5 * (s_done[-1] + s_goal)
+        if not ok:
+            break
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    mult = np.array([s.multipliers for s in sols]) if sols else np.zeros((0, 0))
+    return ContinuationResult(
+        s=np.array(s_done), solutions=sols, multipliers=mult, success=ok, message=message
+    )

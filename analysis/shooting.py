@@ -1,0 +1,395 @@
+"""Multiple shooting for periodic orbits of T-periodic non-autonomous systems.
+
+The periodic orbit ``x(t + T) = x(t)`` of ``ẋ = f(t, x, p)`` is split at ``S`` equally spaced
+nodes ``t_k = t0 + kT/S``; the unknowns are the node states ``x_0 … x_{S−1}`` and optionally a
+few free parameters ``θ`` (with ``p = make_p(θ)``), the equations are the continuity conditions
+``φ_k(x_k) − x_{k+1} = 0`` (``x_S ≡ x_0``) plus as many extra scalar conditions as there are
+free parameters (a cycle mean equals a target, a component is fixed at a node, …). This is the
+scheme of seed 000 eq. (16) with the duplicated end point eliminated: the paper's "M points"
+are ``S = M − 1`` segments here.
+
+The system is solved by Levenberg–Marquardt with Marquardt's diagonal scaling and an adaptive
+damping ``λ`` (seed 000 eq. 18 / Algorithm 1; a step is accepted only if it lowers the residual
+norm, otherwise ``λ`` grows and the step is recomputed with the same Jacobian). All segments,
+and all finite-difference columns, are integrated in one batched call per RK4 stage.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Optional, Sequence, Union
+
+import numpy as np
+from scipy.optimize import OptimizeResult
+
+from .floquet import check_period, floquet
+from .integrate import check_state, check_steps, fd_param_sensitivity, fd_stm, rk4, rk4_variational
+
+__all__ = ["MeanCondition", "FixedCondition", "ShootingResult", "shoot"]
+
+
+@dataclass(frozen=True)
+class MeanCondition:
+    """Extra equation ``(1/T) ∫₀ᵀ g(t, x(t)) dt = target`` over the cycle.
+
+    Parameters
+    ----------
+    g : int or callable
+        A state index (mean of that component) or a batched scalar function
+        ``g(t, x) -> (...)``; its gradient is taken by central differences unless ``grad``
+        (``grad(t, x) -> (..., n)``) is given.
+    target : float
+    scale : float
+        Typical size of ``g`` (the residual is divided by it).
+    """
+
+    g: Union[int, Callable]
+    target: float = 0.0
+    scale: float = 1.0
+    grad: Optional[Callable] = None
+
+    def values(self, t, x):
+        if isinstance(self.g, (int, np.integer)):
+            return x[..., self.g]
+        return np.asarray(self.g(t, x), dtype=float)
+
+    def gradient(self, t, x):
+        if isinstance(self.g, (int, np.integer)):
+            out = np.zeros(x.shape)
+            out[..., self.g] = 1.0
+            return out
+        if self.grad is not None:
+            return np.asarray(self.grad(t, x), dtype=float)
+        n = x.shape[-1]
+        h = 1e-6 * (1.0 + np.abs(x))
+        eye = np.eye(n)
+        xp = x[..., None, :] + h[..., None, :] * eye
+        xm = x[..., None, :] - h[..., None, :] * eye
+        te = np.asarray(t)[..., None]
+        return (self.values(te, xp) - self.values(te, xm)) / (2.0 * h)
+
+
+@dataclass(frozen=True)
+class FixedCondition:
+    """Extra equation ``x_node[index] = value`` (a component fixed at a shooting node)."""
+
+    index: int
+    value: float = 0.0
+    node: int = 0
+    scale: float = 1.0
+
+
+class ShootingResult(OptimizeResult):
+    """Result of :func:`shoot` (an :class:`scipy.optimize.OptimizeResult`).
+
+    Attributes
+    ----------
+    success : bool
+        ``max |E| < tol`` was reached.
+    status : int
+        0 converged, 1 iteration limit, 2 no step could reduce the residual, 3 non-finite.
+    message : str
+    nit, njev : int
+        Accepted LM steps and Jacobian evaluations.
+    residual_history : ndarray
+        ``max |E|`` (scaled) at the start and after every accepted step.
+    lam_history : ndarray
+        Damping λ used for each accepted step.
+    points : ndarray, shape (S, n)
+        Node states; ``x0 = points[0]`` is the orbit at ``t0``.
+    theta : ndarray or None
+        Free parameters; ``p`` the parameter object they give.
+    t_nodes : ndarray, shape (S,)
+    t, x : ndarray
+        The cycle on the RK4 grid, shapes ``(S m + 1,)`` and ``(S m + 1, n)``.
+    stm : ndarray, shape (S m + 1, n, n)
+        ``Φ(t, t0)`` along the cycle (for transporting Floquet vectors).
+    segment_jacobians : ndarray, shape (S, n, n)
+    monodromy : ndarray, shape (n, n)
+        ``J_{S−1} ⋯ J_0`` (seed 000 eq. 19).
+    floquet : FloquetResult
+        Multipliers, exponents, eigenvectors, doubling times, Liouville diagnostic.
+    multipliers : ndarray
+    condition_values : ndarray
+        Values of the extra conditions (means, fixed components) on the final cycle.
+    steps_per_period : int
+        Total RK4 steps over the period actually used (``S · m``).
+    """
+
+
+def _initial_points(f, x_guess, t_nodes, tau, m, p, S, n):
+    xg = check_state(x_guess, "x_guess")
+    if xg.ndim == 1:
+        pts = np.empty((S, xg.size))
+        pts[0] = xg
+        for k in range(1, S):
+            pts[k] = rk4(f, t_nodes[k - 1], pts[k - 1], t_nodes[k - 1] + tau, m, p).x
+        return pts
+    if xg.shape != (S, n):
+        raise ValueError(f"x_guess must have shape (n,) or ({S}, n), got {xg.shape}")
+    return xg.copy()
+
+
+def shoot(
+    f: Callable,
+    T,
+    x_guess,
+    p=None,
+    *,
+    n_segments: int = 4,
+    n_steps: int = 200,
+    dfdx: Optional[Callable] = None,
+    jac: Optional[str] = None,
+    theta0=None,
+    make_p: Optional[Callable] = None,
+    conditions: Sequence = (),
+    scale=None,
+    theta_scale=None,
+    tol: float = 1e-8,
+    max_iter: int = 50,
+    lam0: float = 1e-3,
+    nu: float = 10.0,
+    t0: float = 0.0,
+    eps=None,
+    theta_eps=None,
+    callback: Optional[Callable] = None,
+) -> ShootingResult:
+    """Find a T-periodic orbit by multiple shooting and Levenberg–Marquardt.
+
+    Parameters
+    ----------
+    f : callable
+        Batched vector field ``f(t, x, p)``.
+    T : float
+        Period of the forcing, and of the orbit sought.
+    x_guess : array_like, shape (n,) or (S, n)
+        A guess of the orbit at ``t0`` (the other nodes are then filled by integrating it, as in
+        seed 000), or guesses at every node.
+    p : object
+        Parameters when there are no free parameters.
+    n_segments : int
+        Number of shooting segments ``S >= 1`` (``S = 1``: single shooting).
+    n_steps : int
+        RK4 steps per period; each segment takes ``ceil(n_steps / S)``.
+    dfdx : callable, optional
+        Jacobian ``∂f/∂x``; enables the variational ("semi-analytical") route.
+    jac : {"variational", "fd"}, optional
+        Default ``"variational"`` when ``dfdx`` is given, else ``"fd"`` (central differences of
+        the flow, all columns batched).
+    theta0, make_p : array_like and callable, optional
+        Free parameters and the map ``θ -> p``. Their sensitivities are taken by central
+        differences of the flow. Needs ``len(conditions) == len(theta0)`` for a square system
+        (more conditions give a least-squares problem).
+    conditions : sequence of MeanCondition / FixedCondition
+    scale : array_like, shape (n,), optional
+        Typical size of each state component; residuals and the tolerance are measured in it.
+    theta_scale : array_like, optional
+        Typical size of each free parameter (only for step sizes).
+    tol : float
+        Convergence when ``max |E| < tol`` (``E`` scaled).
+    max_iter : int
+        Maximum number of accepted LM steps.
+    lam0, nu : float
+        Initial damping and its adaptation factor.
+    t0 : float
+        Time of the first node.
+    eps, theta_eps : optional
+        Finite-difference steps for the state (``jac="fd"``) and the free parameters.
+    callback : callable, optional
+        ``callback(iteration, points, theta, max_abs_residual)`` after each accepted step.
+
+    Returns
+    -------
+    ShootingResult
+        Never raises on non-convergence: check ``success`` and ``message``.
+    """
+    T = check_period(T)
+    S = check_steps(n_segments, "n_segments")
+    n_steps = check_steps(n_steps)
+    max_iter = check_steps(max_iter, "max_iter")
+    if not (tol > 0):
+        raise ValueError(f"tol must be > 0, got {tol}")
+    if not (lam0 >= 0) or not (nu > 1):
+        raise ValueError(f"lam0 must be >= 0 and nu > 1, got lam0={lam0}, nu={nu}")
+    if jac is None:
+        jac = "variational" if dfdx is not None else "fd"
+    if jac not in ("variational", "fd"):
+        raise ValueError(f"jac must be 'variational' or 'fd', got {jac!r}")
+    if jac == "variational" and dfdx is None:
+        raise ValueError("jac='variational' needs dfdx")
+
+    free = theta0 is not None
+    if free:
+        if make_p is None:
+            raise ValueError("make_p is required with theta0")
+        th0 = np.atleast_1d(np.asarray(theta0, dtype=float))
+        if th0.ndim != 1 or not np.all(np.isfinite(th0)):
+            raise ValueError("theta0 must be a finite 1-D array")
+        k = th0.size
+        p = make_p(th0)
+    else:
+        th0 = np.zeros(0)
+        k = 0
+    conditions = tuple(conditions)
+    for c in conditions:
+        if not isinstance(c, (MeanCondition, FixedCondition)):
+            raise TypeError(f"conditions must be MeanCondition or FixedCondition, got {type(c).__name__}")
+    c_count = len(conditions)
+    if c_count < k:
+        raise ValueError(f"{k} free parameter(s) need at least {k} extra condition(s), got {c_count}")
+    need_traj = any(isinstance(c, MeanCondition) for c in conditions)
+
+    m = math.ceil(n_steps / S)
+    tau = T / S
+    t_nodes = t0 + tau * np.arange(S)
+    x_probe = check_state(x_guess, "x_guess")
+    n = x_probe.shape[-1]
+    for c in conditions:
+        if isinstance(c, FixedCondition) and not (0 <= c.index < n and 0 <= c.node < S):
+            raise ValueError(f"FixedCondition index must be in [0, {n}) and node in [0, {S})")
+        if isinstance(c, MeanCondition) and isinstance(c.g, (int, np.integer)) and not 0 <= c.g < n:
+            raise ValueError(f"MeanCondition index must be in [0, {n})")
+    sc = np.ones(n) if scale is None else np.broadcast_to(np.asarray(scale, float), (n,)).copy()
+    if not np.all(sc > 0):
+        raise ValueError("scale must be positive")
+    tsc = np.ones(k) if theta_scale is None else np.broadcast_to(np.asarray(theta_scale, float), (k,))
+    th_eps = 1e-6 * np.maximum(np.abs(th0), tsc) if theta_eps is None else theta_eps
+
+    pts = _initial_points(f, x_guess, t_nodes, tau, m, p, S, n)
+    nxt = np.roll(np.arange(S), -1)
+    csc = np.array([c.scale for c in conditions], dtype=float)
+
+    def evaluate(points, theta, with_jac):
+        pp = make_p(theta) if free else p
+        t_end = t_nodes + tau
+        if with_jac and jac == "variational":
+            fl = rk4_variational(f, dfdx, t_nodes, points, t_end, m, pp, trajectory=True)
+        elif with_jac:
+            fl = fd_stm(f, t_nodes, points, t_end, m, pp, eps=eps, trajectory=True)
+        else:
+            fl = rk4(f, t_nodes, points, t_end, m, pp, trajectory=need_traj)
+        cont = (fl.x - points[nxt]) / sc
+        cvals = np.zeros(c_count)
+        h = tau / m
+        for i, c in enumerate(conditions):
+            if isinstance(c, FixedCondition):
+                cvals[i] = points[c.node, c.index]
+            else:
+                cvals[i] = np.sum(c.values(fl.t[:-1], fl.xs[:-1])) * h / T
+        targets = np.array([c.value if isinstance(c, FixedCondition) else c.target for c in conditions])
+        R = np.concatenate([cont.ravel(), (cvals - targets) / csc]) if c_count else cont.ravel()
+        if not with_jac:
+            return R, fl, cvals, None
+        # Jacobian with respect to the scaled unknowns z = [points / sc, theta / tsc].
+        N = S * n
+        J = np.zeros((N + c_count, N + k))
+        for s in range(S):
+            rows = slice(s * n, (s + 1) * n)
+            J[rows, s * n : (s + 1) * n] += fl.stm[s] * sc[None, :] / sc[:, None]
+            d = nxt[s]
+            J[rows, d * n : (d + 1) * n] -= np.eye(n)
+        for i, c in enumerate(conditions):
+            r = N + i
+            if isinstance(c, FixedCondition):
+                J[r, c.node * n + c.index] = sc[c.index] / c.scale
+            else:
+                grad = c.gradient(fl.t[:-1], fl.xs[:-1])  # (m, S, n)
+                dmean = np.einsum("jsn,jsnk->sk", grad, fl.stms[:-1]) * h / T
+                J[r, :N] = (dmean * sc[None, :]).ravel() / c.scale
+        if free:
+            sens = fd_param_sensitivity(
+                f, t_nodes, points, t_end, m, theta, make_p, eps=th_eps, trajectory=need_traj
+            )
+            J[:N, N:] = (sens.dxdp / sc[None, :, None]).reshape(N, k) * tsc[None, :]
+            for i, c in enumerate(conditions):
+                if isinstance(c, MeanCondition):
+                    grad = c.gradient(fl.t[:-1], fl.xs[:-1])
+                    dm = np.einsum("jsn,jsnk->k", grad, sens.stms[:-1]) * h / T
+                    J[N + i, N:] = dm * tsc / c.scale
+        return R, fl, cvals, J
+
+    theta = th0.copy()
+    lam = float(lam0)
+    status, message = 1, f"iteration limit ({max_iter}) reached"
+    R, fl, cvals, J = evaluate(pts, theta, True)
+    if not np.all(np.isfinite(R)) or not np.all(np.isfinite(J)):
+        status, message = 3, "non-finite residual or Jacobian at the initial guess"
+    hist = [float(np.max(np.abs(R)))]
+    lams = []
+    nit, njev = 0, 1
+    while status != 3:
+        if hist[-1] < tol:
+            status, message = 0, f"converged: max|E| = {hist[-1]:.3e} < tol = {tol:.1e}"
+            break
+        if nit >= max_iter:
+            break
+        JtJ = J.T @ J
+        dscale = np.sqrt(np.maximum(np.diag(JtJ), 1e-30 * max(1.0, np.max(np.diag(JtJ)))))
+        norm0 = np.linalg.norm(R)
+        accepted = False
+        for _ in range(30):
+            A = np.vstack([J, math.sqrt(lam) * np.diag(dscale)])
+            b = np.concatenate([-R, np.zeros(J.shape[1])])
+            dz = np.linalg.lstsq(A, b, rcond=None)[0]
+            new_pts = pts + (dz[: S * n].reshape(S, n) * sc[None, :])
+            new_theta = theta + dz[S * n :] * tsc
+            try:
+                Rn, fln, cvn, Jn = evaluate(new_pts, new_theta, True)
+                ok = np.all(np.isfinite(Rn)) and np.all(np.isfinite(Jn))
+            except (FloatingPointError, ValueError, np.linalg.LinAlgError):
+                ok = False
+            njev += 1
+            if ok and np.linalg.norm(Rn) < norm0:
+                lams.append(lam)
+                lam = lam / nu
+                accepted = True
+                break
+            lam = max(lam * nu, 1e-12)
+        if not accepted:
+            status, message = 2, f"no Levenberg–Marquardt step reduces the residual (λ = {lam:.1e})"
+            break
+        pts, theta, R, fl, cvals, J = new_pts, new_theta, Rn, fln, cvn, Jn
+        nit += 1
+        hist.append(float(np.max(np.abs(R))))
+        if callback is not None:
+            callback(nit, pts, theta if free else None, hist[-1])
+
+    res = ShootingResult(
+        success=status == 0,
+        status=status,
+        message=message,
+        nit=nit,
+        njev=njev,
+        residual_history=np.array(hist),
+        lam_history=np.array(lams),
+        points=pts,
+        x0=pts[0].copy(),
+        theta=theta if free else None,
+        p=make_p(theta) if free else p,
+        t_nodes=t_nodes,
+        T=T,
+        condition_values=cvals,
+        steps_per_period=S * m,
+        n_segments=S,
+        jac=jac,
+    )
+    if status == 3:
+        return res
+    segJ = fl.stm
+    mono = np.eye(n)
+    cum = [np.eye(n)]
+    for s in range(S):
+        mono = segJ[s] @ mono
+        cum.append(mono)
+    tr = float(np.sum(fl.trace_integral)) if fl.trace_integral is not None else None
+    res.segment_jacobians = segJ
+    res.monodromy = mono
+    res.floquet = floquet(mono, T, trace_integral=tr)
+    res.multipliers = res.floquet.multipliers
+    # the cycle on the RK4 grid, with Φ(t, t0) at every node
+    ts = np.concatenate([fl.t[:-1, s] for s in range(S)] + [np.array([t0 + T])])
+    xs = np.concatenate([fl.xs[:-1, s] for s in range(S)] + [fl.x[-1:]])
+    stms = np.concatenate([fl.stms[:-1, s] @ cum[s] for s in range(S)] + [mono[None]])
+    res.t, res.x, res.stm = ts, xs, stms
+    return res
