@@ -94,10 +94,14 @@ def continue_orbits(
     ok = True
     guess = np.asarray(x_guess, dtype=float)
     th = None if not free else np.atleast_1d(np.asarray(theta0, dtype=float))
+    h_full = None
     for target in s_req:
-        s_goal = target
-        halvings = 0
+        # adaptive substeps towards each requested value: halve on failure, regrow on success
+        h_cur = None
         while True:
+            s_goal = target if h_cur is None or not s_done else (
+                s_done[-1] + h_cur if abs(h_cur) < abs(target - s_done[-1]) else target
+            )
             if len(sols) >= 2:
                 w = (s_goal - s_done[-1]) / (s_done[-1] - s_done[-2])
                 g = sols[-1].points + w * (sols[-1].points - sols[-2].points)
@@ -112,22 +116,27 @@ def continue_orbits(
                 sols.append(sol)
                 if s_goal == target:
                     break
-                s_goal = target  # the halved step worked: retry the full step
+                h_cur = 2.0 * h_cur
                 continue
-            if not sols or halvings >= max_halvings:
+            if not sols:
                 ok = False
-                prev = f"{s_done[-1]:.6g}" if s_done else "the start"
+                message = f"no periodic orbit found at the first value s = {s_goal:.6g} ({sol.message})"
+                break
+            step = s_goal - s_done[-1]
+            if h_full is None or abs(target - s_done[-1]) > abs(h_full):
+                h_full = target - s_done[-1]
+            if abs(step) <= abs(h_full) / 2.0**max_halvings * (1 + 1e-12):
+                ok = False
                 message = (
-                    f"branch lost between s = {prev} and s = {s_goal:.6g}: shooting did not converge "
-                    f"({sol.message}) after {halvings} step halving(s)"
+                    f"branch lost after s = {s_done[-1]:.6g}: shooting did not converge at s = "
+                    f"{s_goal:.6g} ({sol.message}) even with the step halved {max_halvings} times"
                 )
                 break
-            halvings += 1
-            s_goal = 0.5 * (s_done[-1] + s_goal)
+            h_cur = 0.5 * step
         if not ok:
             break
-        if bar is not None:
-            bar.update(1)
+        if s_done:
+            h_full = None
     if bar is not None:
         bar.close()
     mult = np.array([s.multipliers for s in sols]) if sols else np.zeros((0, 0))

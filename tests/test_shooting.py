@@ -1,0 +1,126 @@
+import numpy as np
+import pytest
+
+from analysis import FixedCondition, MeanCondition, continue_orbits, rk4, shoot
+from tests.systems import duffing, duffing_jac, vdp, vdp_jac
+
+P_DUFF = (0.3, 1.0, 0.5, 0.8, 1.2)
+T_DUFF = 2 * np.pi / 1.2
+
+
+@pytest.mark.parametrize("n_segments", [1, 5])
+@pytest.mark.parametrize("route", ["variational", "fd"])
+def test_duffing_from_poor_guess(n_segments, route):
+    res = shoot(
+        duffing, T_DUFF, [3.0, -2.0], P_DUFF, n_segments=n_segments, n_steps=400,
+        dfdx=duffing_jac if route == "variational" else None, jac=route, tol=1e-10,
+    )
+    assert res.success, res.message
+    assert res.residual_history[0] > 1.0 and res.residual_history[-1] < 1e-10
+    # independent re-integration from the returned point closes the orbit
+    x1 = rk4(duffing, 0.0, res.x0, T_DUFF, 400, P_DUFF).x
+    assert np.max(np.abs(x1 - res.x0)) < 1e-9
+    # the returned cycle is consistent with the points and the monodromy
+    assert res.x.shape == (res.steps_per_period + 1, 2)
+    np.testing.assert_allclose(res.x[0], res.x[-1], atol=1e-9)
+    assert np.all(np.abs(res.multipliers) < 1)  # damped forced Duffing: stable response
+    np.testing.assert_allclose(np.prod(res.multipliers).real, np.exp(-P_DUFF[0] * T_DUFF), rtol=1e-6)
+
+
+def test_routes_give_same_multipliers():
+    a = shoot(vdp, 2 * np.pi / 1.3, [1.0, 0.0], (1.0, 2.0, 1.3), n_segments=3, n_steps=600, dfdx=vdp_jac, tol=1e-11)
+    b = shoot(vdp, 2 * np.pi / 1.3, [1.0, 0.0], (1.0, 2.0, 1.3), n_segments=3, n_steps=600, jac="fd", tol=1e-11)
+    assert a.success and b.success
+    np.testing.assert_allclose(a.x0, b.x0, atol=1e-9)
+    rel = np.max(np.abs(np.sort_complex(a.multipliers) - np.sort_complex(b.multipliers))) / np.max(np.abs(a.multipliers))
+    assert rel < 1e-6
+    assert a.floquet.liouville_error < 1e-6
+
+
+def test_free_parameter_with_integral_condition():
+    # find the forcing amplitude g for which the cycle mean of x² equals 1
+    make_p = lambda th: (0.3, 1.0, 0.5, th[0], 1.2)
+    cond = MeanCondition(lambda t, x: x[..., 0] ** 2, target=1.0)
+    res = shoot(duffing, T_DUFF, [1.0, 0.0], n_segments=3, n_steps=300, dfdx=duffing_jac,
+                theta0=[0.3], make_p=make_p, conditions=[cond], tol=1e-10)
+    assert res.success, res.message
+    # independent check: re-solve at the found amplitude and compute the mean by quadrature
+    chk = shoot(duffing, T_DUFF, res.x0, make_p(res.theta), n_segments=1, n_steps=3000, dfdx=duffing_jac, tol=1e-12)
+    fl = rk4(duffing, 0.0, chk.x0, T_DUFF, 3000, make_p(res.theta), trajectory=True)
+    assert np.mean(fl.xs[:-1, 0] ** 2) == pytest.approx(1.0, abs=1e-7)
+
+
+def test_fixed_component_and_mean_component_conditions():
+    # two free parameters (amplitude and a constant bias force) fixed by x(0) = 0.5 and <x'> = 0,
+    # <x> = 0.2: three conditions, two unknown parameters -> least squares that is consistent.
+    def f(t, x, p):
+        g, bias = p
+        return duffing(t, x, (0.3, 1.0, 0.5, g, 1.2)) + np.stack([np.zeros_like(x[..., 0]), np.full_like(x[..., 0], bias)], -1)
+    make_p = lambda th: (th[0], th[1])
+    res = shoot(f, T_DUFF, [0.5, 0.0], n_segments=2, n_steps=400, theta0=[0.5, 0.0], make_p=make_p,
+                conditions=[FixedCondition(0, 0.5), MeanCondition(0, 0.2)], tol=1e-10)
+    assert res.success, res.message
+    assert res.x0[0] == pytest.approx(0.5, abs=1e-10)
+    np.testing.assert_allclose(res.condition_values, [0.5, 0.2], atol=1e-10)
+
+
+def test_nonconvergence_is_reported_not_raised():
+    res = shoot(duffing, T_DUFF, [3.0, -2.0], P_DUFF, n_segments=1, n_steps=400, dfdx=duffing_jac, max_iter=1, tol=1e-14)
+    assert not res.success and "iteration limit" in res.message
+    # a system with no periodic orbit: x' = 1
+    res = shoot(lambda t, x, p: np.ones_like(x), 1.0, [0.0], n_segments=2, n_steps=10, max_iter=20)
+    assert not res.success and res.status in (1, 2)
+
+
+@pytest.mark.parametrize(
+    "kw, exc, match",
+    [
+        (dict(T=0.0), ValueError, "T must be"),
+        (dict(T=-1.0), ValueError, "T must be"),
+        (dict(n_segments=0), ValueError, "n_segments"),
+        (dict(x_guess=[np.nan, 0.0]), ValueError, "x_guess"),
+        (dict(x_guess=np.zeros((3, 2)), n_segments=2), ValueError, "x_guess"),
+        (dict(jac="variational", dfdx=None), ValueError, "dfdx"),
+        (dict(theta0=[1.0], make_p=lambda th: P_DUFF), ValueError, "condition"),
+        (dict(conditions=[object()]), TypeError, "conditions"),
+        (dict(tol=0.0), ValueError, "tol"),
+    ],
+)
+def test_bad_input(kw, exc, match):
+    args = dict(f=duffing, T=T_DUFF, x_guess=[1.0, 0.0], p=P_DUFF, n_segments=2, n_steps=50)
+    args.update(kw)
+    with pytest.raises(exc, match=match):
+        shoot(**args)
+
+
+def test_continuation_follows_branch_and_stops_at_fold():
+    # Hardening Duffing response: continuing the large-amplitude branch upward in frequency
+    # ends at the fold (jump-down); continuation must stop there with a clear message.
+    def mk(w):
+        return (0.1, 1.0, 0.3, 0.5, w)
+
+    def f(t, x, p):  # time scaled by the forcing period so that T = 1 for every w
+        w = p[4]
+        s = 2 * np.pi / w
+        return s * duffing(s * t, x, p)
+
+    def fj(t, x, p):
+        s = 2 * np.pi / p[4]
+        return s * duffing_jac(s * t, x, p)
+
+    ws = np.linspace(1.3, 2.6, 14)
+    start = shoot(f, 1.0, [2.0, 0.0], mk(ws[0]), n_segments=2, n_steps=300, dfdx=fj, tol=1e-10)
+    assert start.success
+    res = continue_orbits(f, 1.0, start.points, ws, mk, n_segments=2, n_steps=300, dfdx=fj, tol=1e-10, max_iter=15, max_halvings=6)
+    assert not res.success and "branch lost" in res.message
+    assert 1.5 < res.s[-1] < 2.6
+    amp = [np.max(np.abs(s.x[:, 0])) for s in res.solutions]
+    assert amp[-1] > amp[0] + 0.8  # the upper (resonant) branch grows with w towards the fold
+    lead = res.multipliers[:, 0]
+    assert abs(lead[0]) < 0.85 and lead[-1].real > 0.9 and lead[-1].imag == 0  # real μ → +1 at the fold
+
+
+def test_continuation_full_range():
+    mk = lambda g: (0.3, 1.0, 0.5, g, 1.2)
+    res = continue_orbits(duffing, T_DUFF, [0.5, 0.0], np.linspace(0.2, 1.0, 5), mk, n_segments=2, n_steps=300, dfdx=duffing_jac)
+    assert res.success and len(res.solutions) == 5 and res.multipliers.shape == (5, 2)
