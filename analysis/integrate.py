@@ -194,12 +194,12 @@ def rk4_variational(
     h = (t1 - t0) / n_steps
     hx = h[..., None]
     hm = h[..., None, None]
-    phi = np.broadcast_to(np.eye(n), x.shape[:-1] + (n, n)).copy()
-    tr = np.zeros(np.broadcast_shapes(x.shape[:-1], h.shape))
+    bshape = np.broadcast_shapes(x.shape[:-1], h.shape)
+    phi = np.broadcast_to(np.eye(n), bshape + (n, n))
     sens = None
     if trajectory:
-        xs = np.empty((n_steps + 1,) + x.shape)
-        stms = np.empty((n_steps + 1,) + phi.shape)
+        xs = np.empty((n_steps + 1,) + bshape + (n,))
+        stms = np.empty((n_steps + 1,) + bshape + (n, n))
         xs[0], stms[0] = x, phi
 
     def jac(t, xx):
@@ -208,39 +208,51 @@ def rk4_variational(
             raise ValueError(f"dfdx returned shape {a.shape}, expected {xx.shape + (n,)}")
         return a
 
+    # One augmented state y = [x, Φ (row-major), ∫tr A] keeps the number of array operations
+    # per stage small: the machinery's overhead matters for cheap vector fields.
+    y = np.concatenate(
+        [np.broadcast_to(x, bshape + (n,)), np.broadcast_to(phi, bshape + (n, n)).reshape(bshape + (n * n,)), np.zeros(bshape + (1,))],
+        axis=-1,
+    )
+    x = y[..., :n]
+    nn = n + n * n
+
+    def rhs(t, yy):
+        xx = yy[..., :n]
+        a = jac(t, xx)
+        out = np.empty(yy.shape)
+        out[..., :n] = _call(f, t, xx, p)
+        out[..., n:nn] = (a @ yy[..., n:nn].reshape(bshape + (n, n))).reshape(bshape + (n * n,))
+        out[..., nn] = np.einsum("...ii->...", a)
+        return out, a
+
+    h2, h6 = 0.5 * hx, hx / 6.0
     for i in range(n_steps):
         t = t0 + i * h
         tm, te = t + 0.5 * h, t + h
-        k1 = _call(f, t, x, p)
-        a1 = jac(t, x)
-        x2 = x + 0.5 * hx * k1
-        k2, a2 = f(tm, x2, p), jac(tm, x2)
-        x3 = x + 0.5 * hx * k2
-        k3, a3 = f(tm, x3, p), jac(tm, x3)
-        x4 = x + hx * k3
-        k4, a4 = f(te, x4, p), jac(te, x4)
-        m1 = a1 @ phi
-        m2 = a2 @ (phi + 0.5 * hm * m1)
-        m3 = a3 @ (phi + 0.5 * hm * m2)
-        m4 = a4 @ (phi + hm * m3)
+        k1, a1 = rhs(t, y)
+        y2 = y + h2 * k1
+        k2, a2 = rhs(tm, y2)
+        y3 = y + h2 * k2
+        k3, a3 = rhs(tm, y3)
+        y4 = y + hx * k3
+        k4, a4 = rhs(te, y4)
         if dfdp is not None:
+            x1, x2, x3, x4 = y[..., :n], y2[..., :n], y3[..., :n], y4[..., :n]
             if sens is None:
-                b = dfdp(t, x, p)
-                sens = np.zeros(np.broadcast_shapes(b.shape, x.shape[:-1] + (n, b.shape[-1])))
-            s1 = a1 @ sens + dfdp(t, x, p)
+                b = dfdp(t, x1, p)
+                sens = np.zeros(np.broadcast_shapes(b.shape, bshape + (n, b.shape[-1])))
+            s1 = a1 @ sens + dfdp(t, x1, p)
             s2 = a2 @ (sens + 0.5 * hm * s1) + dfdp(tm, x2, p)
             s3 = a3 @ (sens + 0.5 * hm * s2) + dfdp(tm, x3, p)
             s4 = a4 @ (sens + hm * s3) + dfdp(te, x4, p)
             sens = sens + (hm / 6.0) * (s1 + 2.0 * (s2 + s3) + s4)
-        tr = tr + (h / 6.0) * (
-            np.trace(a1, axis1=-2, axis2=-1)
-            + 2.0 * (np.trace(a2, axis1=-2, axis2=-1) + np.trace(a3, axis1=-2, axis2=-1))
-            + np.trace(a4, axis1=-2, axis2=-1)
-        )
-        x = x + (hx / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-        phi = phi + (hm / 6.0) * (m1 + 2.0 * (m2 + m3) + m4)
+        y = y + h6 * (k1 + 2.0 * (k2 + k3) + k4)
         if trajectory:
-            xs[i + 1], stms[i + 1] = x, phi
+            xs[i + 1], stms[i + 1] = y[..., :n], y[..., n:nn].reshape(bshape + (n, n))
+    x = y[..., :n]
+    phi = y[..., n:nn].reshape(bshape + (n, n))
+    tr = y[..., nn]
     out = Flow(x=x, stm=phi, dxdp=sens, trace_integral=tr)
     if trajectory:
         out.t = t0 + np.arange(n_steps + 1).reshape((-1,) + (1,) * np.ndim(h)) * h
