@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Mapping, Optional, Sequence
 
 import numpy as np
@@ -151,7 +151,7 @@ class VOCCoefficients:
     order: int
     symbols: tuple
     exprs: tuple
-    _func: Callable = None
+    _func: Callable = field(default=None, repr=False, compare=False)
 
     def __call__(self, U1, U2, omega):
         U1, U2, omega = (np.asarray(v, dtype=float) for v in (U1, U2, omega))
@@ -256,6 +256,12 @@ def _as_symbols(x_syms, name="x_syms"):
     return syms
 
 
+def _as_params(params):
+    if params is None or (not isinstance(params, sp.Symbol) and len(params) == 0):
+        return []
+    return _as_symbols(params, "params")
+
+
 def lie_bracket(g, f, x_syms):
     """Symbolic Lie bracket ``[g, f] = (∂f/∂x) g − (∂g/∂x) f`` (seed paper's convention).
 
@@ -358,7 +364,7 @@ def lambdify_field(expr, x_syms, params=(), *, jacobian: bool = False, cse: bool
     callable, or (callable, callable)
     """
     xs = _as_symbols(x_syms)
-    ps = _as_symbols(params, "params") if len(params) else []
+    ps = _as_params(params)
     col = _as_column(expr, "expr", len(xs))
     g = _Lambdified(col, xs, ps, cse=cse)
     if not jacobian:
@@ -431,7 +437,7 @@ def ad_brackets(Z_expr, Y_expr, x_syms, order: int = 3, *, params=(), cse: bool 
     ADBrackets
     """
     xs = _as_symbols(x_syms)
-    ps = _as_symbols(params, "params") if len(params) else []
+    ps = _as_params(params)
     n = len(xs)
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0:
         raise ValueError(f"order must be an integer >= 0, got {order!r}")
@@ -560,6 +566,8 @@ def _prepare_samples(x, s, name="s"):
         raise ValueError(
             f"{name}.shape[1:] = {s.shape[1:]} must broadcast with the batch shape {x.shape[:-1]}"
         ) from exc
+    # align the sample batch axes with the *trailing* batch axes of x (numpy rules after axis 0)
+    s = s.reshape((s.shape[0],) + (1,) * (len(B) - (s.ndim - 1)) + s.shape[1:])
     s = np.broadcast_to(s, (s.shape[0],) + B)
     x = np.broadcast_to(x, B + x.shape[-1:]).copy()
     return x, s

@@ -165,7 +165,8 @@ def test_direct_average_analytic():
     T = 2 * np.pi / w
 
     def f(t, x, p):
-        return x * np.cos(w * t) ** 2 + np.sin(w * t) * x**2 + np.exp(np.cos(w * t))[..., None] * p
+        t = np.asarray(t)[..., None]  # t broadcasts against x.shape[:-1]
+        return x * np.cos(w * t) ** 2 + np.sin(w * t) * x**2 + np.exp(np.cos(w * t)) * p
 
     x = RNG.normal(size=(6, 3))
     got = direct_average(f, T, x, p=0.5, n_samples=32)
@@ -374,7 +375,7 @@ def _hover_jac(x, u):
 
 
 def test_trim_with_fixed_state_and_gauge():
-    delta = 0.8
+    delta = 0.2
     res = trim(
         _hover_fbar, np.array([0.0, 0.1, 0.1, 0.0]), np.array([3.0, delta]),
         fixed={0: 0.0}, free_inputs=[0],
@@ -410,7 +411,7 @@ def test_trim_never_raises_on_failure():
     res = trim(no_root, np.array([0.5, 0.0]), np.array([0.0]))
     assert not res.success and "residual" in res.message
     assert np.isfinite(res.residual_norm)
-    res = trim(_hover_fbar, np.array([0.0, 0.1, 0.1, 0.0]), np.array([3.0, 0.8]),
+    res = trim(_hover_fbar, np.array([0.0, 0.1, 0.1, 0.0]), np.array([3.0, 0.2]),
                fixed={0: 0.0}, free_inputs=[0], max_nfev=1)
     assert not res.success
     res = trim(lambda x, u: np.full(x.shape, np.nan), np.zeros(2), None)
@@ -454,3 +455,36 @@ def test_bad_inputs_raise():
         trim(_hover_fbar, np.zeros(4), np.ones(2), free_inputs=[5])
     with pytest.raises(ValueError, match="x_guess"):
         trim(_hover_fbar, np.full(4, np.nan), np.ones(2))
+
+
+def test_ad3_exact_for_six_state_mechanical_field():
+    # A 6-state mechanical-type field (configuration-dependent inertia, smoothed sign via atan):
+    # the series does not terminate. The symbolic brackets must reproduce the exact pullback's
+    # Taylor expansion: the remainder after ad³ scales like s⁴ (it would scale like s³ if ad³
+    # were wrong).
+    z, ph, th, w, phd, thd = sp.symbols("z phi theta w phid thetad")
+    nn, kk = sp.symbols("n k")
+    M = sp.Matrix(
+        [
+            [1.1, 0.05 * sp.cos(ph), 0.02 * sp.sin(th)],
+            [0.05 * sp.cos(ph), 1.0, 0.01 * sp.cos(ph - th)],
+            [0.02 * sp.sin(th), 0.01 * sp.cos(ph - th), 2.0],
+        ]
+    )
+    Minv = M.inv(method="ADJ")
+    h = 2 / sp.pi * sp.atan(nn * phd)
+    Q = sp.Matrix(
+        [kk * phd**2 * h * sp.cos(th) - 9.81, -0.1 * phd**2 * h, -kk * phd * h * sp.sin(ph) - 0.3 * thd * w]
+    )
+    Z = sp.Matrix([w, phd, thd] + list(Minv * Q))
+    Y = sp.Matrix([0, 0, 0] + list(Minv[:, 1]))
+    br = ad_brackets(Z, Y, [z, ph, th, w, phd, thd], 3, params=[nn, kk])
+    p = (2.0, 0.5)
+    x = RNG.normal(scale=0.5, size=(4, 6))
+    rem = []
+    for s in (0.04, 0.02, 0.01):
+        F = pullback(br.Z, br.Y, br.dYdx, x, np.array([s]), p, max_ds=s / 40)[0]
+        series = sum(s**k / math.factorial(k) * br[k](x, p) for k in range(4))
+        rem.append(np.max(np.abs(F - series)))
+    ratios = np.array(rem[:-1]) / np.array(rem[1:])
+    assert np.all((ratios > 13) & (ratios < 19)), ratios

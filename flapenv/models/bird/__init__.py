@@ -1,0 +1,60 @@
+"""Longitudinal flapping-bird model of Ducci et al. (2021), pure physics.
+
+State x = (u, w, q, theta) in body axes; the wings follow a prescribed 4 Hz gait; aerodynamic
+loads from a quasi-steady lifting line with a straight trailing wake. See
+``shared/spec/bird-model.md`` for the full specification the implementation follows.
+
+Quick start
+-----------
+>>> from flapenv.models.bird import BirdModel, BirdParams
+>>> model = BirdModel(BirdParams().with_amplitude(42.0))
+>>> xdot = model.f(0.0, [16.0, 0.5, 0.1, 0.01])
+>>> A = model.dfdx(0.0, [16.0, 0.5, 0.1, 0.01])          # (4, 4)
+
+Uniform interface for generic analysis code: ``vector_field(t, x, p)`` and ``jacobian(t, x, p)``
+with ``p`` a :class:`BirdParams`, a :class:`BirdModel` or None.
+"""
+
+from .params import (
+    CIRCULATION_MODES,
+    JACOBIAN_MODES,
+    JOINT_NAMES,
+    AeroParams,
+    BirdParams,
+    BodyParams,
+    DiscretisationParams,
+    GaitParams,
+    JointLaw,
+    WingParams,
+)
+from .model import (
+    BirdGeometry,
+    BirdModel,
+    fixed_frame_velocities,
+    get_model,
+    jacobian,
+    loads,
+    vector_field,
+    wing_to_body,
+)
+
+__all__ = [
+    "AeroParams",
+    "BirdGeometry",
+    "BirdModel",
+    "BirdParams",
+    "BodyParams",
+    "CIRCULATION_MODES",
+    "DiscretisationParams",
+    "GaitParams",
+    "JACOBIAN_MODES",
+    "JOINT_NAMES",
+    "JointLaw",
+    "WingParams",
+    "fixed_frame_velocities",
+    "get_model",
+    "jacobian",
+    "loads",
+    "vector_field",
+    "wing_to_body",
+]

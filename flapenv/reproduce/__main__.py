@@ -1,0 +1,46 @@
+"""``python -m flapenv.reproduce {hawkmoth,bird,all} [--json PATH] [--figures DIR]``."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+import time
+from pathlib import Path
+
+from .common import format_table, jsonable
+
+MODELS = {"hawkmoth": "flapenv.reproduce.hawkmoth", "bird": "flapenv.reproduce.bird"}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m flapenv.reproduce", description=__doc__)
+    ap.add_argument("model", choices=[*MODELS, "all"], help="which paper to reproduce")
+    ap.add_argument("--json", type=Path, metavar="PATH", help="write the numbers as JSON")
+    ap.add_argument("--figures", type=Path, metavar="DIR", help="write the paper's figures as PNGs")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bars")
+    args = ap.parse_args(argv)
+    names = list(MODELS) if args.model == "all" else [args.model]
+    out = {}
+    failed = False
+    for name in names:
+        mod = importlib.import_module(MODELS[name])
+        t0 = time.perf_counter()
+        rows, data = mod.run(figures_dir=args.figures, progress=not args.no_progress)
+        data["seconds_total"] = time.perf_counter() - t0
+        print(format_table(f"{name}: paper vs ours", rows))
+        print(f"\n({name}: {data['seconds_total']:.1f} s)\n")
+        data["table"] = [r.as_dict() for r in rows]
+        out[name] = data
+        failed |= any(r.passed is False for r in rows)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        payload = out[names[0]] if len(names) == 1 else out
+        args.json.write_text(json.dumps(jsonable(payload), indent=1))
+        print(f"wrote {args.json}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,91 @@
+"""Shared pieces of the paper-reproduction reports: comparison rows, tables, JSON encoding."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+__all__ = ["Row", "format_table", "jsonable", "rel_diff"]
+
+
+def rel_diff(ours, paper) -> Optional[float]:
+    """|ours − paper| / |paper| (complex-aware); None when the paper value is zero or absent."""
+    if paper is None or ours is None:
+        return None
+    p, o = complex(paper), complex(ours)
+    if p == 0:
+        return None
+    return abs(o - p) / abs(p)
+
+
+@dataclass
+class Row:
+    """One compared quantity: the paper's value, ours, and a note (tolerance, gauge, caveat)."""
+
+    quantity: str
+    paper: Any
+    ours: Any
+    note: str = ""
+    passed: Optional[bool] = None
+
+    @property
+    def rel(self):
+        try:
+            return rel_diff(self.ours, self.paper)
+        except (TypeError, ValueError):
+            return None
+
+    def as_dict(self):
+        return {"quantity": self.quantity, "paper": jsonable(self.paper), "ours": jsonable(self.ours),
+                "rel_diff": self.rel, "note": self.note, "passed": self.passed}
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, str):
+        return v
+    if isinstance(v, (complex, np.complexfloating)):
+        c = complex(v)
+        return f"{c.real:.4g}{c.imag:+.4g}j" if c.imag else f"{c.real:.4g}"
+    if isinstance(v, (bool, np.bool_)):
+        return str(bool(v))
+    if isinstance(v, (int, float, np.integer, np.floating)):
+        return f"{float(v):.5g}"
+    return str(v)
+
+
+def format_table(title: str, rows: Sequence[Row]) -> str:
+    """A Markdown table: quantity | paper | ours | rel. diff | check | note."""
+    out = [f"### {title}", "", "| quantity | paper | ours | rel. diff | check | note |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        rel = r.rel
+        rel_s = "—" if rel is None or not math.isfinite(rel) else f"{rel:.2%}"
+        chk = "—" if r.passed is None else ("pass" if r.passed else "FAIL")
+        out.append(f"| {r.quantity} | {_fmt(r.paper)} | {_fmt(r.ours)} | {rel_s} | {chk} | {r.note} |")
+    return "\n".join(out)
+
+
+def jsonable(v):
+    """Convert numpy arrays/scalars and complex numbers ([re, im]) to plain JSON types."""
+    if isinstance(v, dict):
+        return {str(k): jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        if v.dtype.kind == "c":
+            return np.stack([v.real, v.imag], axis=-1).tolist()
+        return jsonable(v.tolist())
+    if isinstance(v, (complex, np.complexfloating)):
+        return [float(v.real), float(v.imag)]
+    if isinstance(v, (np.bool_,)):
+        return bool(v)
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.floating, float)):
+        f = float(v)
+        return f if math.isfinite(f) else str(f)
+    return v
