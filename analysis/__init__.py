@@ -12,6 +12,11 @@ averaging     direct and variation-of-constants (pullback) averaging, Lie bracke
 continuation  secant-predictor / shooting-corrector continuation of periodic orbits
 """
 
+from .averaging import (
+    ad_brackets, direct_average, forcing_flow, lambdify_field, lie_bracket, linearize, pullback,
+    pullback_average, trim, truncated_voc_average, two_harmonic_phi, voc_average_two_harmonic,
+    voc_coefficients,
+)
 from .continuation import ContinuationResult, continue_orbits
 from .floquet import FloquetResult, floquet, monodromy, transport
 from .integrate import Flow, fd_param_sensitivity, fd_stm, rk4, rk4_variational
@@ -22,4 +27,7 @@ __all__ = [
     "FloquetResult", "floquet", "monodromy", "transport",
     "MeanCondition", "FixedCondition", "ShootingResult", "shoot",
     "ContinuationResult", "continue_orbits",
+    "direct_average", "voc_coefficients", "two_harmonic_phi", "lie_bracket", "lambdify_field",
+    "ad_brackets", "truncated_voc_average", "forcing_flow", "pullback", "pullback_average",
+    "voc_average_two_harmonic", "trim", "linearize",
 ]

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Optional, Sequence
+from typing import Callable, Mapping, Optional
 
 import numpy as np
 import sympy as sp
@@ -687,7 +687,9 @@ def pullback_average(
         return F.mean(axis=0)
     w = np.asarray(weights, dtype=float)
     if w.shape != (F.shape[0],) or not np.all(np.isfinite(w)) or w.sum() == 0:
-        raise ValueError(f"weights must be a finite array of shape ({F.shape[0]},) with nonzero sum")
+        raise ValueError(
+            f"weights must be a finite array of shape ({F.shape[0]},) with nonzero sum"
+        )
     w = w / w.sum()
     return np.tensordot(w, F, axes=(0, 0))
 
@@ -779,14 +781,21 @@ def _fd_steps(z, eps, size, name="eps"):
     return np.broadcast_to(e, z.shape)
 
 
-def _central_jacobian(func, z, h):
-    """Central-difference Jacobian of ``func(z) -> (..., r)`` at ``z (..., k)``; one call."""
+def _central_jacobian(func, z, h, cols=None):
+    """Central-difference Jacobian of ``func(z) -> (..., r)`` at ``z (..., k)``.
+
+    Only the columns ``cols`` (default all) are formed; all ``2 len(cols)`` perturbed points go
+    through one batched call of ``func``. Returns shape ``(..., r, len(cols))``.
+    """
     k = z.shape[-1]
-    pert = h[..., None, :] * np.eye(k)  # (..., k, k): row j perturbs component j
+    cols = np.arange(k) if cols is None else np.asarray(cols, dtype=int)
+    c = cols.size
+    hc = h[..., cols]
+    pert = hc[..., :, None] * np.eye(k)[cols]  # (..., c, k): row j perturbs component cols[j]
     zs = np.concatenate([z[..., None, :] + pert, z[..., None, :] - pert], axis=-2)
     vals = np.asarray(func(zs), dtype=float)
-    d = (vals[..., :k, :] - vals[..., k:, :]) / (2.0 * h[..., :, None])
-    return np.swapaxes(d, -1, -2)  # (..., r, k)
+    d = (vals[..., :c, :] - vals[..., c:, :]) / (2.0 * hc[..., :, None])
+    return np.swapaxes(d, -1, -2)
 
 
 def linearize(fbar: Callable, x, u=None, *, eps=None, dfdx=None, dfdu=None):
@@ -827,22 +836,24 @@ def linearize(fbar: Callable, x, u=None, *, eps=None, dfdx=None, dfdu=None):
         _check_callable(dfdx, "dfdx")
     if dfdu is not None:
         _check_callable(dfdu, "dfdu")
-    if dfdx is not None and (dfdu is not None or m == 0):
-        A = np.asarray(dfdx(x, u), dtype=float)
-        B = np.asarray(dfdu(x, u), dtype=float) if m else np.zeros(A.shape[:-1] + (0,))
-        return A, B
+    A = None if dfdx is None else np.asarray(dfdx(x, u), dtype=float)
+    B = None if dfdu is None else np.asarray(dfdu(x, u), dtype=float)
     z = np.concatenate([x, u], axis=-1)
     h = _fd_steps(z, eps, n + m)
+    cols = [] if A is not None else list(range(n))
+    cols += [] if B is not None else list(range(n, n + m))
+    if cols:
 
-    def func(zs):
-        return fbar(zs[..., :n], zs[..., n:])
+        def func(zs):
+            return fbar(zs[..., :n], zs[..., n:])
 
-    D = _central_jacobian(func, z, h)
-    A, B = D[..., :n], D[..., n:]
-    if dfdx is not None:
-        A = np.asarray(dfdx(x, u), dtype=float)
-    if dfdu is not None:
-        B = np.asarray(dfdu(x, u), dtype=float)
+        D = _central_jacobian(func, z, h, cols)
+        if A is None:
+            A, D = D[..., :n], D[..., n:]
+        if B is None:
+            B = D
+    if B is None:  # m == 0 and A given exactly
+        B = np.zeros(A.shape[:-1] + (0,))
     return A, B
 
 

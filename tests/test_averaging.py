@@ -1,4 +1,4 @@
-"""Tests of analysis.averaging: coefficients, brackets, direct/pullback averaging, trim, linearise."""
+"""Tests of analysis.averaging: coefficients, brackets, direct/pullback averaging, trim."""
 
 import math
 
@@ -97,7 +97,8 @@ def test_voc_coefficients_batched_and_phi():
     np.testing.assert_allclose(two_harmonic_phi(0.0, 1.0, 2.0, 3.0), 0.0)
     # dΦ/dt = u
     h = 1e-6
-    dphi = (two_harmonic_phi(t + h, 1.3, -0.7, 2.0) - two_harmonic_phi(t - h, 1.3, -0.7, 2.0)) / (2 * h)
+    phi = lambda tt: two_harmonic_phi(tt, 1.3, -0.7, 2.0)  # noqa: E731
+    dphi = (phi(t + h) - phi(t - h)) / (2 * h)
     np.testing.assert_allclose(dphi, 1.3 * np.cos(2 * t) - 0.7 * np.sin(2 * t), atol=1e-8)
 
 
@@ -402,6 +403,13 @@ def test_trim_with_fixed_state_and_gauge():
     )
     np.testing.assert_array_equal(Ae, A0)
     np.testing.assert_array_equal(Be, B0)
+    Am, Bm = linearize(_hover_fbar, res.x, res.u, dfdx=lambda x, u: _hover_jac(x, u)[0])
+    np.testing.assert_array_equal(Am, A0)
+    np.testing.assert_allclose(Bm, B0, atol=1e-8)
+    A1, B1 = linearize(lambda x, u: _hover_fbar(x, np.broadcast_to(res.u, x.shape[:-1] + (2,))),
+                       res.x, None, dfdx=lambda x, u: _hover_jac(x, res.u)[0])
+    np.testing.assert_array_equal(A1, A0)
+    assert B1.shape == (4, 0)
 
 
 def test_trim_never_raises_on_failure():
@@ -474,7 +482,11 @@ def test_ad3_exact_for_six_state_mechanical_field():
     Minv = M.inv(method="ADJ")
     h = 2 / sp.pi * sp.atan(nn * phd)
     Q = sp.Matrix(
-        [kk * phd**2 * h * sp.cos(th) - 9.81, -0.1 * phd**2 * h, -kk * phd * h * sp.sin(ph) - 0.3 * thd * w]
+        [
+            kk * phd**2 * h * sp.cos(th) - 9.81,
+            -0.1 * phd**2 * h,
+            -kk * phd * h * sp.sin(ph) - 0.3 * thd * w,
+        ]
     )
     Z = sp.Matrix([w, phd, thd] + list(Minv * Q))
     Y = sp.Matrix([0, 0, 0] + list(Minv[:, 1]))
