@@ -24,7 +24,7 @@ import numpy as np
 from scipy.optimize import OptimizeResult
 
 from .floquet import check_period, floquet
-from .integrate import check_state, check_steps, fd_param_sensitivity, fd_stm, rk4, rk4_variational
+from .integrate import Flow, check_state, check_steps, fd_param_sensitivity, fd_stm, rk4, rk4_variational
 
 __all__ = ["MeanCondition", "FixedCondition", "ShootingResult", "shoot"]
 
@@ -118,6 +118,26 @@ class ShootingResult(OptimizeResult):
     """
 
 
+def _state_eps(x):
+    return 1e-5 * (1.0 + np.abs(x))
+
+
+def _fd_aug(F, t0, y0, t1, m, eps):
+    """Central-difference state-transition matrices of the augmented system ``[x, θ]`` (θ
+    constant), all columns of all segments in one batched integration."""
+    S, na = y0.shape
+    eye = np.eye(na)
+    pert = eps[:, None, :] * eye
+    stacked = np.concatenate([y0[:, None, :], y0[:, None, :] + pert, y0[:, None, :] - pert], axis=1)
+    fl = rk4(F, t0[:, None], stacked, t1[:, None], m, None, trajectory=True)
+    def split(y):
+        d = (y[..., 1 : na + 1, :] - y[..., na + 1 :, :]) / (2.0 * eps[..., :, None])
+        return y[..., 0, :], np.swapaxes(d, -1, -2)
+    xe, J = split(fl.x)
+    xs, Js = split(fl.xs)
+    return xe, J, fl.t[..., 0], xs, Js
+
+
 def _initial_points(f, x_guess, t_nodes, tau, m, p, S, n):
     xg = check_state(x_guess, "x_guess")
     if xg.ndim == 1:
@@ -153,6 +173,7 @@ def shoot(
     t0: float = 0.0,
     eps=None,
     theta_eps=None,
+    batched_theta: bool = False,
     callback: Optional[Callable] = None,
 ) -> ShootingResult:
     """Find a T-periodic orbit by multiple shooting and Levenberg–Marquardt.
@@ -196,6 +217,11 @@ def shoot(
         Time of the first node.
     eps, theta_eps : optional
         Finite-difference steps for the state (``jac="fd"``) and the free parameters.
+    batched_theta : bool
+        Declare that ``make_p`` accepts ``θ`` of shape ``(..., k)`` and that ``f`` broadcasts the
+        resulting parameters against the batch. With ``jac="fd"`` the state and parameter
+        columns are then integrated together in one batched call (the free parameters ride
+        along as constant extra states) instead of two extra integrations per parameter.
     callback : callable, optional
         ``callback(iteration, points, theta, max_abs_residual)`` after each accepted step.
 
@@ -260,10 +286,24 @@ def shoot(
     nxt = np.roll(np.arange(S), -1)
     csc = np.array([c.scale for c in conditions], dtype=float)
 
+    def augmented(t, y, _):
+        dy = np.zeros(y.shape)
+        dy[..., :n] = f(t, y[..., :n], make_p(y[..., n:]))
+        return dy
+
+    fused = free and batched_theta and jac == "fd"
+
     def evaluate(points, theta, with_jac):
         pp = make_p(theta) if free else p
         t_end = t_nodes + tau
-        if with_jac and jac == "variational":
+        sens = None
+        if with_jac and fused:
+            y0 = np.concatenate([points, np.broadcast_to(theta, (S, k))], axis=-1)
+            e = np.concatenate([_state_eps(points) if eps is None else np.broadcast_to(eps, (S, n)), np.broadcast_to(th_eps, (S, k))], -1)
+            xe, Ja, ta, xsa, Jsa = _fd_aug(augmented, t_nodes, y0, t_end, m, e)
+            fl = Flow(x=xe[:, :n], stm=Ja[:, :n, :n], t=ta, xs=xsa[..., :n], stms=Jsa[..., :n, :n])
+            sens = Flow(x=fl.x, dxdp=Ja[:, :n, n:], stms=Jsa[..., :n, n:])
+        elif with_jac and jac == "variational":
             fl = rk4_variational(f, dfdx, t_nodes, points, t_end, m, pp, trajectory=True)
         elif with_jac:
             fl = fd_stm(f, t_nodes, points, t_end, m, pp, eps=eps, trajectory=True)
@@ -298,9 +338,10 @@ def shoot(
                 dmean = np.einsum("jsn,jsnk->sk", grad, fl.stms[:-1]) * h / T
                 J[r, :N] = (dmean * sc[None, :]).ravel() / c.scale
         if free:
-            sens = fd_param_sensitivity(
-                f, t_nodes, points, t_end, m, theta, make_p, eps=th_eps, trajectory=need_traj
-            )
+            if sens is None:
+                sens = fd_param_sensitivity(
+                    f, t_nodes, points, t_end, m, theta, make_p, eps=th_eps, trajectory=need_traj
+                )
             J[:N, N:] = (sens.dxdp / sc[None, :, None]).reshape(N, k) * tsc[None, :]
             for i, c in enumerate(conditions):
                 if isinstance(c, MeanCondition):

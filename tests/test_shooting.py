@@ -124,3 +124,15 @@ def test_continuation_full_range():
     mk = lambda g: (0.3, 1.0, 0.5, g, 1.2)
     res = continue_orbits(duffing, T_DUFF, [0.5, 0.0], np.linspace(0.2, 1.0, 5), mk, n_segments=2, n_steps=300, dfdx=duffing_jac)
     assert res.success and len(res.solutions) == 5 and res.multipliers.shape == (5, 2)
+
+
+def test_batched_theta_matches_separate_parameter_columns():
+    make_p = lambda th: (0.3, 1.0, 0.5, th[..., 0], 1.2)  # broadcasts against the batch
+    cond = MeanCondition(lambda t, x: x[..., 0] ** 2, target=1.0)
+    kw = dict(n_segments=3, n_steps=300, jac="fd", theta0=[0.3], make_p=make_p, conditions=[cond], tol=1e-10)
+    a = shoot(duffing, T_DUFF, [1.0, 0.0], **kw)
+    b = shoot(duffing, T_DUFF, [1.0, 0.0], batched_theta=True, **kw)
+    assert a.success and b.success
+    np.testing.assert_allclose(b.theta, a.theta, rtol=1e-9)
+    np.testing.assert_allclose(b.x0, a.x0, atol=1e-9)
+    assert b.nit == a.nit
