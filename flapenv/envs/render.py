@@ -32,8 +32,7 @@ class SideViewRenderer:
         self.window = None
         self.clock = None
         if mode == "human":
-            pygame.init()
-            pygame.display.init()
+            pygame.display.init()  # display only: no audio device needed
             self.window = pygame.display.set_mode((self.w, self.h))
             pygame.display.set_caption(title)
             self.clock = pygame.time.Clock()

@@ -6,6 +6,7 @@ origin at the right shoulder. Functions are vectorised over a leading batch of t
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields
 
@@ -13,41 +14,52 @@ import numpy as np
 
 from .params import JOINT_NAMES, GaitParams, WingParams
 
-__all__ = ["rot_x", "rot_y", "rot_z", "joint_angles", "Skeleton", "skeleton", "edges"]
+__all__ = ["rot_x", "rot_y", "rot_z", "joint_angles", "joint_angle_array", "Skeleton", "skeleton",
+           "edges"]
+
+
+def _rot(a, i, j, k):
+    """Rotation about axis k: R[i,i] = R[j,j] = cos a, R[i,j] = -sin a, R[j,i] = sin a."""
+    a = np.asarray(a, dtype=float)
+    c, s = np.cos(a), np.sin(a)
+    R = np.zeros(a.shape + (3, 3))
+    R[..., i, i] = c
+    R[..., j, j] = c
+    R[..., i, j] = -s
+    R[..., j, i] = s
+    R[..., k, k] = 1.0
+    return R
 
 
 def rot_x(a) -> np.ndarray:
     """Active right-handed rotation(s) about x by ``a`` [rad]; shape a.shape + (3, 3)."""
-    a = np.asarray(a, dtype=float)
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack((np.stack((o, z, z), -1), np.stack((z, c, -s), -1),
-                     np.stack((z, s, c), -1)), -2)
+    return _rot(a, 1, 2, 0)
 
 
 def rot_y(a) -> np.ndarray:
     """Active right-handed rotation(s) about y by ``a`` [rad]; shape a.shape + (3, 3)."""
-    a = np.asarray(a, dtype=float)
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack((np.stack((c, z, s), -1), np.stack((z, o, z), -1),
-                     np.stack((-s, z, c), -1)), -2)
+    return _rot(a, 2, 0, 1)
 
 
 def rot_z(a) -> np.ndarray:
     """Active right-handed rotation(s) about z by ``a`` [rad]; shape a.shape + (3, 3)."""
-    a = np.asarray(a, dtype=float)
-    c, s = np.cos(a), np.sin(a)
-    o, z = np.ones_like(a), np.zeros_like(a)
-    return np.stack((np.stack((c, -s, z), -1), np.stack((s, c, z), -1),
-                     np.stack((z, z, o), -1)), -2)
+    return _rot(a, 0, 1, 2)
+
+
+def joint_angle_array(t, gait: GaitParams) -> np.ndarray:
+    """Joint angles [rad] at time(s) ``t``, shape t.shape + (7,), in :data:`JOINT_NAMES` order."""
+    laws = gait.laws()
+    q0 = np.array([law.q0 for law in laws])
+    amp = np.array([law.amplitude for law in laws])
+    ph = np.array([law.phase for law in laws])
+    wt = gait.omega * np.asarray(t, dtype=float)
+    return q0 + amp * np.sin(wt[..., None] + ph)
 
 
 def joint_angles(t, gait: GaitParams) -> dict:
     """The seven joint angles [rad] at time(s) ``t`` [s] (spec §4.1), keyed by code joint name."""
-    wt = gait.omega * np.asarray(t, dtype=float)
-    return {n: law.q0 + law.amplitude * np.sin(wt + law.phase)
-            for n, law in zip(JOINT_NAMES, gait.laws())}
+    qa = joint_angle_array(t, gait)
+    return {n: qa[..., i] for i, n in enumerate(JOINT_NAMES)}
 
 
 @dataclass(frozen=True)
@@ -100,42 +112,67 @@ def _mv(R, v):
     return np.einsum("...ij,...j->...i", R, v)
 
 
+# Elementary rotation angles as linear combinations of the joint angles (JOINT_NAMES order:
+# sx, sz, sy, ey, ex, wy, wz). Products with 0/1/powers of 2 are exact, so a matmul reproduces
+# the code's angle arithmetic bit for bit.
+_CX = np.zeros((7, 6))  # x rotations: sx, ex, wz/4, -wz/2, ex/2, -wz/4
+_CX[0, 0], _CX[4, 1], _CX[6, 2], _CX[6, 3], _CX[4, 4], _CX[6, 5] = 1, 1, 0.25, -0.5, 0.5, -0.25
+_CY = np.zeros((7, 6))  # y rotations: sy, ey, wy, wy/2, ey/2, ey/4
+_CY[2, 0], _CY[3, 1], _CY[5, 2], _CY[5, 3], _CY[3, 4], _CY[3, 5] = 1, 1, 1, 0.5, 0.5, 0.25
+_CZ = np.zeros((7, 2))  # z rotations: sz, wz
+_CZ[1, 0], _CZ[6, 1] = 1, 1
+
+
+@functools.lru_cache(maxsize=64)
+def _feather_vectors(pitch: tuple, lengths: tuple) -> np.ndarray:
+    """Ry(beta_i) (0, 0, L_i) = (L_i sin beta_i, 0, L_i cos beta_i), shape (7, 3)."""
+    return np.array([[L * math.sin(b), 0.0, L * math.cos(b)] for b, L in zip(pitch, lengths)])
+
+
 def skeleton(t, gait: GaitParams, wing: WingParams) -> Skeleton:
     """Bones, frames and master feathers at time(s) ``t`` (spec §4.3-4.4)."""
-    q = joint_angles(t, gait)
-    R1 = rot_x(q["shoulder_x"]) @ rot_z(q["shoulder_z"]) @ rot_y(q["shoulder_y"])
-    R2a = R1 @ rot_y(q["elbow_y"])
-    R2b = R2a @ rot_x(q["elbow_x"])
-    R4 = R2b @ rot_y(q["wrist_y"]) @ rot_z(q["wrist_z"])
+    qa = joint_angle_array(t, gait)
+    Rx = rot_x(qa @ _CX)
+    Ry = rot_y(qa @ _CY)
+    Rz = rot_z(qa @ _CZ)
+    R1 = Rx[..., 0, :, :] @ Rz[..., 0, :, :] @ Ry[..., 0, :, :]
+    R2a = R1 @ Ry[..., 1, :, :]
+    R2b = R2a @ Rx[..., 1, :, :]
+    R4 = R2b @ Ry[..., 2, :, :] @ Rz[..., 1, :, :]
 
     E = wing.l_arm * R1[..., :, 0]
     K = E + wing.l_forearm * R2a[..., :, 0]
     H = K + wing.l_hand * R4[..., :, 0]
 
     Kn = np.sqrt(np.sum(K * K, axis=-1))
-    ex3 = K / Kn[..., None]
-    ey3 = R1[..., :, 1]
-    ez3 = np.cross(ex3, ey3)
-    R3 = np.stack((ex3, ey3, ez3), axis=-1)
+    R3 = np.empty(R1.shape)
+    ex3 = R3[..., :, 0] = K / Kn[..., None]
+    ey3 = R3[..., :, 1] = R1[..., :, 1]
+    R3[..., 0, 2] = ex3[..., 1] * ey3[..., 2] - ex3[..., 2] * ey3[..., 1]
+    R3[..., 1, 2] = ex3[..., 2] * ey3[..., 0] - ex3[..., 0] * ey3[..., 2]
+    R3[..., 2, 2] = ex3[..., 0] * ey3[..., 1] - ex3[..., 1] * ey3[..., 0]
     k_x = Kn / (wing.l_arm + wing.l_forearm)
 
-    wz = q["wrist_z"]
-    carriers = (
-        R4,
-        R4 @ rot_x(wz / 4.0),
-        R2b @ rot_y(q["wrist_y"] / 2.0) @ rot_x(-wz / 2.0),
-        R2a @ rot_x(q["elbow_x"] / 2.0) @ rot_y(q["wrist_y"] / 2.0) @ rot_x(-wz / 4.0),
-        R1 @ rot_y(q["elbow_y"] / 2.0),
-        R1 @ rot_y(q["elbow_y"] / 4.0),
-        R1,
-    )
-    # f_i = P_i Ry(beta_i) (0, 0, L_i)
-    feathers = np.stack([
-        _mv(P, rot_y(beta) @ np.array([0.0, 0.0, L]))
-        for P, beta, L in zip(carriers, wing.feather_pitch, wing.feather_lengths)
-    ], axis=-2)
-    zero = np.zeros_like(E)
-    roots = np.stack([H, 0.5 * (K + H), K, 0.5 * (E + K), E, 0.5 * E, zero], axis=-2)
+    # master-feather carriers P_0..P_6 (spec §4.4)
+    P = np.empty(R1.shape[:-2] + (7, 3, 3))
+    P[..., 0, :, :] = R4
+    np.matmul(R4, Rx[..., 2, :, :], out=P[..., 1, :, :])
+    P[..., 2, :, :] = R2b @ Ry[..., 3, :, :] @ Rx[..., 3, :, :]
+    P[..., 3, :, :] = R2a @ Rx[..., 4, :, :] @ Ry[..., 3, :, :] @ Rx[..., 5, :, :]
+    np.matmul(R1, Ry[..., 4, :, :], out=P[..., 4, :, :])
+    np.matmul(R1, Ry[..., 5, :, :], out=P[..., 5, :, :])
+    P[..., 6, :, :] = R1
+    feathers = np.einsum("...fij,fj->...fi", P,
+                         _feather_vectors(wing.feather_pitch, wing.feather_lengths))
+    roots = np.empty(feathers.shape)
+    roots[..., 0, :] = H
+    roots[..., 1, :] = 0.5 * (K + H)
+    roots[..., 2, :] = K
+    roots[..., 3, :] = 0.5 * (E + K)
+    roots[..., 4, :] = E
+    roots[..., 5, :] = 0.5 * E
+    roots[..., 6, :] = 0.0
+    q = {n: qa[..., i] for i, n in enumerate(JOINT_NAMES)}
     return Skeleton(q, R1, R2a, R2b, R4, R3, E, K, H, feathers, roots, k_x)
 
 
@@ -155,17 +192,15 @@ def edges(sk: Skeleton, wing: WingParams) -> tuple[np.ndarray, np.ndarray]:
     E, K, H = sk.elbow, sk.wrist, sk.hand_tip
     ex3 = sk.R3[..., :, 0]
 
-    te = np.stack((
-        R1b + f[..., 6, :],
-        E + 0.5 * R1b + 0.5 * R2ab + f[..., 4, :],
-        K + 0.5 * R2bb + 0.5 * R4b + f[..., 2, :],
-        H + R4b + f[..., 0, :],
-    ), axis=-2)
-    le = np.stack((
-        R3a,
-        (sk.k_x * wing.l_arm)[..., None] * ex3 + R3a,
-        0.5 * (K + R3a) + 0.5 * (K + R4a),
-        H + R4a,
-        te[..., 3, :],
-    ), axis=-2)
+    te = np.empty(E.shape[:-1] + (4, 3))
+    te[..., 0, :] = R1b + f[..., 6, :]
+    te[..., 1, :] = E + 0.5 * R1b + 0.5 * R2ab + f[..., 4, :]
+    te[..., 2, :] = K + 0.5 * R2bb + 0.5 * R4b + f[..., 2, :]
+    te[..., 3, :] = H + R4b + f[..., 0, :]
+    le = np.empty(E.shape[:-1] + (5, 3))
+    le[..., 0, :] = R3a
+    le[..., 1, :] = (sk.k_x * wing.l_arm)[..., None] * ex3 + R3a
+    le[..., 2, :] = 0.5 * (K + R3a) + 0.5 * (K + R4a)
+    le[..., 3, :] = H + R4a
+    le[..., 4, :] = te[..., 3, :]
     return le, te

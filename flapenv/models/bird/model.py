@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .aero import Frame, FrameCache, loads_batch
+from .aero import Frame, FrameCache, FrameStack, loads_batch
 from .lifting_line import WingGeometry
 from .params import JACOBIAN_MODES, BirdParams
 
@@ -185,6 +185,17 @@ class BirdModel:
             raise ValueError(f"t must be finite, got {t!r}")
         return self._frames(t)
 
+    def prefetch(self, times) -> int:
+        """Build the frames of all ``times`` not yet cached in one vectorised pass.
+
+        Optional (frames are built on demand), but ~20x cheaper per instant than on-demand builds
+        when a solver knows its time grid. Returns the number of frames built.
+        """
+        t = np.asarray(times, dtype=float)
+        if not np.all(np.isfinite(t)):
+            raise ValueError("times must be finite")
+        return self._frames.prefetch(t)
+
     def cache_info(self) -> dict:
         """Frame-cache statistics (size, maxsize, hits, misses)."""
         return self._frames.info()
@@ -212,8 +223,20 @@ class BirdModel:
                 f"{X.shape[:-1]}") from None
         Xf = X.reshape(-1, 4)
         ut, inv = np.unique(tb, return_inverse=True)
+        if not np.all(np.isfinite(ut)):
+            raise ValueError("t must be finite")
+        if len(ut) > 1:
+            fc = self._frames
+            missing = [tk for tk in ut.tolist() if tk not in fc]
+            if missing:
+                fc.prefetch(missing)  # one vectorised build for all missing instants
         if len(ut) == 1:
             res = kernel(self.frame(float(ut[0])), Xf)
+            return tuple(r.reshape(X.shape[:-1] + r.shape[1:]) for r in res)
+        if len(Xf) <= 4 * len(ut):
+            # few states per instant: gather per-state frame data, one vectorised kernel call
+            fs = FrameStack([self._frames(t) for t in ut.tolist()], inv.reshape(-1))
+            res = kernel(fs, Xf)
             return tuple(r.reshape(X.shape[:-1] + r.shape[1:]) for r in res)
         order = np.argsort(inv, kind="stable")
         bounds = np.searchsorted(inv[order], np.arange(len(ut) + 1))
@@ -374,6 +397,16 @@ class BirdModel:
         for j in range(3):
             dL[..., :, j] = (Ls[1 + j] - Ls[0]) / h[..., j, None]
         return self._jac_from_derivatives(x, dL)
+
+    def f_and_dfdx(self, t, x, p=None):
+        """(dx/dt, df/dx) from one batched evaluation (analytic Jacobian); ``p`` is ignored.
+
+        Cheaper than separate :meth:`f` and :meth:`dfdx` calls when both are needed, e.g. in the
+        variational equations of a monodromy computation.
+        """
+        x = self._check_x(x)
+        Lb, dL = self.load_derivatives(t, x)
+        return self._rhs(x, Lb), self._jac_from_derivatives(x, dL)
 
     def geometry(self, t: float) -> BirdGeometry:
         """Geometry at time ``t`` (see :class:`BirdGeometry`)."""

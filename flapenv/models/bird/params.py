@@ -25,6 +25,7 @@ __all__ = [
     "JOINT_NAMES",
     "CIRCULATION_MODES",
     "JACOBIAN_MODES",
+    "KINEMATIC_DIFFERENCES",
 ]
 
 #: Joint names in the order used everywhere (code names, axes of the wing frame W, spec §4.1).
@@ -39,6 +40,7 @@ JOINT_NAMES = (
 )
 CIRCULATION_MODES = ("direct", "parity")
 JACOBIAN_MODES = ("analytic", "central", "parity")
+KINEMATIC_DIFFERENCES = ("backward", "consistent")
 
 
 def _check_real(obj, name, *, positive=False, nonnegative=False):
@@ -286,6 +288,14 @@ class DiscretisationParams:
         [CHOICE] True by default in both circulation modes so that the geometry is the one the
         authors' numbers (and the spec's direct-vs-parity comparisons) were computed with; a clean
         resample changes loads by <= 0.01 N.
+    kinematic_difference : {"backward", "consistent"}
+        ``"backward"`` (code, default): v_kin = (C(t) - C(t - delta_kin))/delta_kin always.
+        The smoothing of §6.1 switches on/off discontinuously (reference gait: t/T = 0.42785 and
+        0.5721 for every A_sx), so for t within delta_kin after a switch the backward difference
+        spans a geometry jump and v_kin spikes (loads by up to ~60 N in a 25 us window).
+        ``"consistent"`` [CHOICE]: where t and t - delta_kin differ in the number of smoothing
+        passes, use the forward difference over [t, t + delta_kin] instead if that interval has
+        none. Identical to ``"backward"`` everywhere else.
     max_smoothing_passes : int
         Safety cap on the resample/smooth passes of §6.1 (the code has none; 2-3 are observed).
     max_line_iterations : int
@@ -298,6 +308,7 @@ class DiscretisationParams:
     r_smooth: float = 0.05  # spec §1
     delta_kin: float = 2.5e-5  # spec §1
     resample_in_place: bool = True  # spec §6.1 [CHOICE], see docstring
+    kinematic_difference: str = "backward"  # spec §7 (code)
     max_smoothing_passes: int = 50  # [CHOICE] guard only
     max_line_iterations: int = 9  # spec §6.2
     line_tol: float = 0.1  # spec §6.2
@@ -308,6 +319,10 @@ class DiscretisationParams:
         _check_real(self, "delta_kin", positive=True)
         if not isinstance(self.resample_in_place, bool):
             raise TypeError("DiscretisationParams.resample_in_place must be a bool")
+        if self.kinematic_difference not in KINEMATIC_DIFFERENCES:
+            raise ValueError(
+                f"DiscretisationParams.kinematic_difference must be one of "
+                f"{KINEMATIC_DIFFERENCES}, got {self.kinematic_difference!r}")
         _check_int(self, "max_smoothing_passes", minimum=1)
         _check_int(self, "max_line_iterations", minimum=1)
         _check_real(self, "line_tol", positive=True)

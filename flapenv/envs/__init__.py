@@ -1,0 +1,7 @@
+"""Gymnasium environments around the models' Floquet-verified trim cycles."""
+
+from .base import FlierEnv, FlierVectorEnv
+from .disturbances import DiscreteGust, Turbulence
+from .hawkmoth import HawkmothHoverEnv, HawkmothHoverVectorEnv
+
+__all__ = ["FlierEnv", "FlierVectorEnv", "DiscreteGust", "Turbulence", "HawkmothHoverEnv", "HawkmothHoverVectorEnv"]

@@ -1,0 +1,199 @@
+"""``flapenv/HawkmothHover-v0``: the three-DOF hovering hawkmoth around its Floquet-verified
+hover cycle."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from analysis import rk4
+
+from ..models import hawkmoth as hm
+from ..trim import TrimCycle, load_trim
+from .base import FlierEnv, FlierVectorEnv, make_config
+from .core import FlierTask
+
+__all__ = ["HawkmothTask", "HawkmothHoverEnv", "HawkmothHoverVectorEnv"]
+
+
+class HawkmothTask(FlierTask):
+    """Hover of the three-DOF hawkmoth (``flapenv.models.hawkmoth``) with torque-harmonic control.
+
+    Inputs: the flap torque ``τ = U1 cos ωt + U2 sin ωt``; actions modulate ``U1`` and ``U2``
+    about the trim values by ``±action_fraction · U†``. Why ±15 % of U†: lift scales with the
+    square of the flapping-velocity amplitude, so ±15 % torque is about ±30 % lift (±3 m/s² of
+    vertical acceleration authority) — enough to arrest the heave and pitch modes without
+    leaving the quasi-steady regime the model was derived for (a stroke amplitude change of
+    the same order, 60° ± 9°).
+    """
+
+    name = "HawkmothHover"
+    state_names = ("z", "phi", "theta", "w", "phi_dot", "theta_dot")
+    action_names = ("dU1", "dU2")
+    randomizable = ("mass", "inertia")
+
+    # deviation scales (obs normalisation, reward) and the termination envelope, per state:
+    # z [m], φ [rad], θ [rad], w [m/s], φ̇ [rad/s], θ̇ [rad/s]
+    state_scale = np.array([0.01, 0.1, 0.1, 0.1, 10.0, 2.0])
+    envelope = np.array([0.05, 0.6, 0.6, 1.0, 80.0, 25.0])
+    reward_weights = np.array([1.0, 0.1, 1.0, 0.5, 0.1, 0.5])
+
+    def __init__(self, params: Optional[hm.HawkmothParams] = None, trim: Optional[TrimCycle] = None,
+                 action_fraction: float = 0.15):
+        self.params = params or hm.HawkmothParams()
+        self.trim = trim if trim is not None else load_trim("hawkmoth")
+        af = float(action_fraction)
+        if not (np.isfinite(af) and 0 < af <= 1):
+            raise ValueError(f"action_fraction must be in (0, 1], got {action_fraction}")
+        Ud = self.params.U_dagger
+        self.u_trim = np.array([self.trim.inputs["U1"], self.trim.inputs["U2"]], dtype=float)
+        self.action_scale = np.array([af * Ud, af * Ud])
+
+    def rhs(self, t, x, u, wind=None, mods=None):
+        kw = {}
+        if wind is not None:
+            kw["w_gust"] = wind[..., 1]
+        if mods:
+            kw["mass_scale"] = mods.get("mass")
+            kw["inertia_scale"] = mods.get("inertia")
+        if hasattr(hm, "f_env"):
+            return hm.f_env(t, x, self.params, u[..., 0], u[..., 1], **kw)
+        if kw.get("w_gust") is not None or mods:
+            raise NotImplementedError("gusts and randomisation need flapenv.models.hawkmoth.f_env")
+        return hm.f(t, x, self.params, U=(u[..., 0], u[..., 1]))
+
+    def advance(self, t, x, u, h, n_steps, wind=None, mods=None):
+        t = np.asarray(t, float)
+        return rk4(lambda tt, xx, _: self.rhs(tt, xx, u, wind, mods), t, x, t + n_steps * h, n_steps).x
+
+    def view_centre(self, t, x_ref):
+        return np.array([0.0, -x_ref[0]])
+
+    def side_view(self, t, x, u):
+        p = self.params
+        z, phi, th = x[0], x[1], x[2]
+        c, s = np.cos(th), np.sin(th)
+
+        def to_view(xb, zb):  # body (x fwd, z down) -> view (x fwd, z up), body at (0, -z)
+            return np.stack([c * xb + s * zb, -(-s * xb + c * zb) - z], -1)
+
+        L = 0.045  # body length [m] (Manduca sexta, for the drawing only)
+        ang = np.linspace(0, 2 * np.pi, 25)
+        body = to_view(0.5 * L * np.cos(ang) - 0.005, 0.006 * np.sin(ang))
+        # wing: span projected on the stroke plane (body x-y plane), chord at the centre of pressure
+        sigma = 1.0 if x[4] >= 0 else -1.0
+        eta = p.alpha_m if sigma > 0 else np.pi - p.alpha_m
+        r_cp = p.R * 0.72
+        tip = to_view(np.array([0.0, p.R * np.sin(phi)]), np.zeros(2))
+        cx = r_cp * np.sin(phi)
+        chord = to_view(cx + 0.5 * p.c_bar * np.cos(eta) * np.array([1, -1]), -0.5 * p.c_bar * np.sin(eta) * np.array([1, -1]))
+        return [(body, "body"), (tip, "wing"), (chord, "wing")]
+
+
+_COMMON_DOC = """
+    ## Description
+    The three-DOF hovering hawkmoth of Hassan & Taha (J. Nonlinear Sci. 2019): body heave ``z``
+    and pitch ``θ`` plus the flapping wing (flap angle ``φ``) as a third body, wing inertia
+    included, flapping driven by the torque ``τ = U1 cos ωt + U2 sin ωt`` (f = 26.3 Hz). The env
+    integrates the **full time-periodic model** (``flapenv.models.hawkmoth``, fixed-step RK4 on
+    the trim cycle's own grid of 480 steps per wingbeat) around its hover cycle, a periodic orbit
+    found by shooting and verified by Floquet analysis (one unstable oscillatory pair, |μ| ≈ 1.6
+    per wingbeat; shipped in ``flapenv/data/hawkmoth_trim.npz``).
+
+    ## Action space
+    ``Box(-1, 1, (2,), float32)``: modulation of the torque harmonics about trim,
+    ``U1 = U1* + a[0]·0.15 U†``, ``U2 = U2* + a[1]·0.15 U†`` (U† = 4.353e-3 N·m, the paper's
+    reference torque), held over each control interval.
+
+    | index | action | physical range |
+    |---|---|---|
+    | 0 | dU1 (cosine harmonic) | ±0.15 U† = ±6.5e-4 N·m |
+    | 1 | dU2 (sine harmonic) | ±0.15 U† |
+
+    ## Observation space
+    ``Box(float32, (10,))``, finite bounds:
+
+    | index | observation | unit / scaling | bound |
+    |---|---|---|---|
+    | 0 | (z − z*)/0.01 | heave position deviation / 1 cm | ±5 |
+    | 1 | (φ − φ*)/0.1 | flap-angle deviation / 0.1 rad | ±6 |
+    | 2 | (θ − θ*)/0.1 | pitch deviation / 0.1 rad | ±6 |
+    | 3 | (w − w*)/0.1 | heave-velocity deviation / 0.1 m/s | ±10 |
+    | 4 | (φ̇ − φ̇*)/10 | flap-rate deviation / 10 rad/s | ±8 |
+    | 5 | (θ̇ − θ̇*)/2 | pitch-rate deviation / 2 rad/s | ±12.5 |
+    | 6, 7 | cos, sin of the wingbeat phase | — | ±1 |
+    | 8, 9 | previous action | — | ±1 |
+
+    ``*`` = the trim cycle at the current phase. These are what the animal senses: its body
+    attitude and rates (antennae/halteres-like mechanosensing), its wing angle and rate
+    (proprioception), and its position relative to a hover point (vision).
+
+    ## Rewards
+    ``r = exp(−½ Σ wᵢ (δxᵢ/sᵢ)²) − 0.05·mean(a²)`` with scales ``s`` as in the observation
+    table and weights ``w = (1, 0.1, 1, 0.5, 0.1, 0.5)`` (body states weigh more than the driven
+    wing states); 0 on the terminating step. The maximum is 1 per step on the trim cycle.
+
+    ## Starting state
+    On the trim cycle at a random control-decision phase, plus a perturbation of normalised size
+    ``perturbation`` (default 0.5, i.e. ‖δx/s‖ = 0.5) in a random direction, or along the
+    unstable/stable Floquet eigenvectors transported to that phase
+    (``perturbation_direction="unstable"``). Both can be overridden per reset via ``options``
+    (``perturbation``, ``perturbation_direction``, ``phase``, ``randomize``).
+
+    ## Episode end
+    *Terminated* when any deviation leaves the envelope ``|δx| > (0.05 m, 0.6 rad, 0.6 rad,
+    1 m/s, 80 rad/s, 25 rad/s)`` or the integration becomes non-finite (the observation is then
+    the last finite one). *Truncated* after ``max_episode_steps`` (registered: 40 wingbeats).
+
+    ## Info
+    ``phase`` (in [0, 1)), ``wingbeat``, ``deviation`` (δx, physical units),
+    ``floquet_coordinates`` (complex ``c`` with ``δx = P(t) c``, ``P`` the periodic Floquet
+    basis: for the linearised flow ``cᵢ`` grows as ``μᵢ`` per wingbeat), ``integration_ok``.
+
+    ## Arguments
+    ``decisions_per_wingbeat=4`` (must divide 480), ``max_wingbeats=40``, ``perturbation=0.5``,
+    ``perturbation_direction="random"`` (or ``"unstable"``, ``"stable"``, an array),
+    ``gust=None`` (``True``, a dict or a :class:`~flapenv.envs.disturbances.DiscreteGust`;
+    vertical gusts only — the model restrains forward motion), ``turbulence=None`` (vertical
+    component used), ``randomize={}`` (``{"mass": 0.1, "inertia": 0.1}``: relative ± ranges of
+    body mass and pitch inertia per episode), ``action_fraction=0.15``, ``params``
+    (:class:`~flapenv.models.hawkmoth.HawkmothParams`), ``render_mode``.
+
+    ## Version history
+    * v0: initial version.
+"""
+
+
+def _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, max_wingbeats, perturbation,
+                     perturbation_direction, gust, turbulence, randomize):
+    task = HawkmothTask(params, trim, action_fraction)
+    cfg = make_config(task, decisions_per_wingbeat=decisions_per_wingbeat, max_wingbeats=max_wingbeats,
+                      perturbation=perturbation, perturbation_direction=perturbation_direction,
+                      gust=gust, turbulence=turbulence, randomize=randomize)
+    if cfg.gust is not None and cfg.gust.direction != "vertical":
+        raise ValueError("the hawkmoth model restrains forward motion: only vertical gusts are supported")
+    return task, cfg
+
+
+class HawkmothHoverEnv(FlierEnv):
+    __doc__ = "Hovering hawkmoth around its Floquet-verified hover cycle.\n" + _COMMON_DOC
+    render_scale = 0.16
+
+    def __init__(self, render_mode=None, *, decisions_per_wingbeat=4, max_wingbeats=40, perturbation=0.5,
+                 perturbation_direction="random", gust=None, turbulence=None, randomize=None,
+                 action_fraction=0.15, params=None, trim=None):
+        task, cfg = _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, max_wingbeats,
+                                     perturbation, perturbation_direction, gust, turbulence, randomize)
+        super().__init__(task, cfg, render_mode)
+
+
+class HawkmothHoverVectorEnv(FlierVectorEnv):
+    __doc__ = "Native vector version of :class:`HawkmothHoverEnv` (same arguments plus ``num_envs``).\n" + FlierVectorEnv.__doc__
+
+    def __init__(self, num_envs=1, max_episode_steps=None, render_mode=None, *, decisions_per_wingbeat=4,
+                 max_wingbeats=40, perturbation=0.5, perturbation_direction="random", gust=None, turbulence=None,
+                 randomize=None, action_fraction=0.15, params=None, trim=None):
+        task, cfg = _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, max_wingbeats,
+                                     perturbation, perturbation_direction, gust, turbulence, randomize)
+        super().__init__(task, cfg, num_envs, max_episode_steps, render_mode)

@@ -1,0 +1,187 @@
+"""Gymnasium-facing tests of the flier environments (every registered id)."""
+
+import os
+import pickle
+import warnings
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+
+import flapenv
+
+ENV_IDS = [i for i in (flapenv.HAWKMOTH_ID, getattr(flapenv, "BIRD_ID", None)) if i in gym.registry]
+
+# Warnings we accept from the checkers, and why.
+WHITELIST = (
+    # our observation bounds are finite but not "symmetric around 0 with |bound| <= 1": SB3 warns
+    "We recommend you to use a symmetric and normalized Box action space",
+)
+
+
+@pytest.fixture(params=ENV_IDS)
+def env_id(request):
+    return request.param
+
+
+@pytest.mark.parametrize("render_mode", [None, "rgb_array", "human"])
+def test_gymnasium_env_checker(env_id, render_mode):
+    env = gym.make(env_id, render_mode=render_mode)
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        gym_check_env(env.unwrapped, skip_render_check=False)
+    bad = [str(w.message) for w in rec if not any(s in str(w.message) for s in WHITELIST)]
+    assert not bad, bad
+    env.close()
+
+
+def test_sb3_env_checker(env_id):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(env_id)
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        sb3_check_env(env, warn=True)
+    bad = [str(w.message) for w in rec if not any(s in str(w.message) for s in WHITELIST)]
+    assert not bad, bad
+
+
+def test_make_variants(env_id):
+    a = gym.make(env_id)
+    b = gym.make("flapenv:" + env_id)
+    v = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
+    assert a.observation_space == b.observation_space == v.single_observation_space
+    assert v.num_envs == 3 and v.metadata["autoreset_mode"].name == "SAME_STEP"
+    assert a.spec.max_episode_steps is not None
+
+
+def _rollout(env, seed, n, action_seed=0):
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(action_seed)
+    out = [obs]
+    for _ in range(n):
+        obs, r, term, trunc, _ = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        out.append(obs)
+        if term or trunc:
+            obs, _ = env.reset()
+            out.append(obs)
+    return np.array(out)
+
+
+def test_same_seed_same_trajectory(env_id):
+    a = _rollout(gym.make(env_id), 7, 50)
+    b = _rollout(gym.make(env_id), 7, 50)
+    np.testing.assert_array_equal(a, b)
+    c = _rollout(gym.make(env_id), 8, 50)
+    assert not np.array_equal(a[:5], c[:5])
+
+
+def test_vector_env_with_one_member_equals_scalar_env(env_id):
+    steps = 12
+    scalar = gym.make(env_id, max_episode_steps=steps)
+    vec = gym.make_vec(env_id, num_envs=1, vectorization_mode="vector_entry_point", max_episode_steps=steps)
+    o1, _ = scalar.reset(seed=3)
+    o2, _ = vec.reset(seed=3)
+    np.testing.assert_array_equal(o1, o2[0])
+    rng = np.random.default_rng(1)
+    n_resets = 0
+    for _ in range(3 * steps):
+        a = rng.uniform(-1, 1, scalar.action_space.shape).astype(np.float32)
+        o1, r1, t1, tr1, _ = scalar.step(a)
+        o2, r2, t2, tr2, info = vec.step(a[None])
+        assert r1 == pytest.approx(r2[0], abs=1e-12) and t1 == t2[0] and tr1 == tr2[0]
+        if t1 or tr1:  # autoreset in the same step: compare the final obs, then the new episode
+            np.testing.assert_array_equal(o1, info["final_obs"][0])
+            o1, _ = scalar.reset()
+            n_resets += 1
+        np.testing.assert_array_equal(o1, o2[0])
+    assert n_resets >= 2
+
+
+def test_pickle_round_trip(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    clone = pickle.loads(pickle.dumps(env))
+    a = np.full(env.action_space.shape, 0.3, dtype=np.float32)
+    o1 = env.step(a)[0]
+    o2 = clone.step(a)[0]
+    np.testing.assert_array_equal(o1, o2)
+
+
+def _floquet_run(env, direction, phase, beats, size=1e-6):
+    d = env.unwrapped.core.cfg.decisions_per_wingbeat
+    _, info = env.reset(seed=11, options={"perturbation": size, "perturbation_direction": direction, "phase": phase})
+    c0 = info["floquet_coordinates"]
+    for _ in range(beats * d):
+        _, _, term, _, info = env.step(np.zeros(env.action_space.shape, np.float32))
+        assert not term
+    return c0, info["floquet_coordinates"]
+
+
+def test_zero_action_stays_on_trim_cycle(env_id):
+    env = gym.make(env_id)
+    core = env.unwrapped.core
+    env.reset(seed=0, options={"perturbation": 0.0})
+    for _ in range(10 * core.cfg.decisions_per_wingbeat):
+        _, r, term, trunc, info = env.step(np.zeros(env.action_space.shape, np.float32))
+        assert not term
+    # the only deviation left is the shooting residual amplified by the unstable multiplier
+    assert np.max(np.abs(info["deviation"]) / core.scale) < 1e-4
+
+
+@pytest.mark.parametrize("phase", [0.0, 0.5])
+def test_unstable_and_stable_modes_grow_at_their_multipliers(env_id, phase):
+    env = gym.make(env_id)
+    mu = env.unwrapped.task.trim.multipliers
+    beats = 5
+    for direction in ("unstable", "stable"):
+        c0, c1 = _floquet_run(env, direction, phase, beats)
+        i = int(np.argmax(np.abs(c0)))  # the excited mode
+        rate = (abs(c1[i]) / abs(c0[i])) ** (1 / beats)
+        assert rate == pytest.approx(abs(mu[i]), rel=0.03), (direction, rate, abs(mu[i]))
+
+
+def test_leaving_the_envelope_terminates_cleanly(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=0, options={"perturbation": 3.0, "perturbation_direction": "unstable"})
+    for _ in range(400):
+        obs, r, term, trunc, info = env.step(np.ones(env.action_space.shape, np.float32))
+        assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs)
+        if term:
+            break
+    assert term and r == 0.0
+
+
+def test_many_random_steps_stay_finite(env_id):
+    vec = gym.make_vec(env_id, num_envs=1000, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(100):  # 1e5 env steps
+        obs, r, term, trunc, _ = vec.step(rng.uniform(-1, 1, vec.action_space.shape))
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(r))
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(decisions_per_wingbeat=7), "decisions_per_wingbeat"),
+        (dict(perturbation=-1.0), "perturbation"),
+        (dict(perturbation_direction="sideways"), "perturbation_direction"),
+        (dict(randomize={"wingspan": 0.1}), "randomize"),
+        (dict(render_mode="ascii"), "render_mode"),
+    ],
+)
+def test_bad_arguments(env_id, kw, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        gym.make(env_id, **kw)
+
+
+def test_reset_options_validated(env_id):
+    env = gym.make(env_id)
+    with pytest.raises(ValueError, match="phase"):
+        env.reset(seed=0, options={"phase": 1.5})
