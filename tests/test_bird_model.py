@@ -360,6 +360,14 @@ def test_batched_equals_loop(direct, parity):
     np.testing.assert_allclose(direct.f(t5, xs)[2, 3], direct.f(t5[3], xs[2, 3]), atol=1e-12)
 
 
+def test_pickle_round_trip(direct):
+    import pickle
+
+    m = pickle.loads(pickle.dumps(direct))
+    assert m.params == direct.params
+    np.testing.assert_array_equal(m.f(0.05, X_REF), direct.f(0.05, X_REF))
+
+
 def test_prefetch_matches_on_demand():
     p = BirdParams().with_amplitude(43.0)
     a, b = BirdModel(p), BirdModel(p)

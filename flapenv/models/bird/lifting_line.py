@@ -382,46 +382,22 @@ def merge(line, chord, chat, normal, n_mid: int, b_half: float):
 # single-instant view
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class WingGeometry:
+class WingGeometry(WingBatch):
     """Geometry of both wings at one instant (wing frame W, metres).
 
-    Right-wing arrays (origin at the right shoulder, before the body offset): ``le``, ``te``
-    (raw edges, 5 and 4 points), ``le16``, ``te16`` (resampled edges), ``line_pre``, ``line``
-    (lifting line Lambda, root to tip), ``chord_le``/``chord_te`` (chord end points), ``chord``
-    (n,), ``chat`` (n, 3) unit chord direction, ``tangent`` (n, 3), ``normal`` (n, 3) =
-    chat x tangent (not normalised, spec §6.3), ``dx``.
-
-    Merged line (left tip -> right tip, right wing shifted by +b_half, left by -b_half):
-    ``merged`` (N_m, 3), ``merged_chord``, ``merged_chat``, ``merged_normal``; element ``centres``
-    (odd merged indices) with ``centre_chord``, ``centre_chat``, ``centre_normal``; element
-    ``junctions`` (even merged indices).
-
-    Diagnostics: ``smoothing_passes`` (LE, TE) of §6.1, ``line_iterations`` of §6.2, ``n_gap``
-    (= n_mid of §6.4).
+    The right-wing fields of :class:`WingBatch` for a single instant (no batch axis; ``t``,
+    ``dx`` floats, ``smoothing_passes`` a tuple (LE, TE), ``line_iterations``, ``n_gap`` ints;
+    origin at the right shoulder, before the body offset), plus the merged line (left tip ->
+    right tip, right wing shifted by +b_half, left by -b_half): ``merged`` (N_m, 3),
+    ``merged_chord``, ``merged_chat``, ``merged_normal``; element ``centres`` (odd merged
+    indices) with ``centre_chord``, ``centre_chat``, ``centre_normal``; element ``junctions``
+    (even merged indices).
     """
 
-    t: float
-    skeleton: Skeleton
-    le: np.ndarray
-    te: np.ndarray
-    le16: np.ndarray
-    te16: np.ndarray
-    line_pre: np.ndarray
-    line: np.ndarray
-    chord_le: np.ndarray
-    chord_te: np.ndarray
-    chord: np.ndarray
-    chat: np.ndarray
-    tangent: np.ndarray
-    normal: np.ndarray
-    dx: float
-    merged: np.ndarray
-    merged_chord: np.ndarray
-    merged_chat: np.ndarray
-    merged_normal: np.ndarray
-    smoothing_passes: tuple
-    line_iterations: int
-    n_gap: int
+    merged: np.ndarray = None
+    merged_chord: np.ndarray = None
+    merged_chat: np.ndarray = None
+    merged_normal: np.ndarray = None
 
     @property
     def centres(self):
@@ -446,20 +422,17 @@ class WingGeometry:
     @classmethod
     def from_batch(cls, wb: WingBatch, k: int, merged=None, b_half=None) -> "WingGeometry":
         """Instant ``k`` of a batch (``merged`` = output of :func:`merge` row k, or recomputed)."""
-        one = wb.take(slice(k, k + 1))
         if merged is None:
+            one = wb.take(slice(k, k + 1))
             merged = tuple(a[0] for a in merge(one.line, one.chord, one.chat, one.normal,
                                                int(one.n_gap[0]), b_half))
-        return cls(
-            t=float(one.t[0]), skeleton=one.skeleton.take(0), le=one.le[0], te=one.te[0],
-            le16=one.le16[0], te16=one.te16[0], line_pre=one.line_pre[0], line=one.line[0],
-            chord_le=one.chord_le[0], chord_te=one.chord_te[0], chord=one.chord[0],
-            chat=one.chat[0], tangent=one.tangent[0], normal=one.normal[0], dx=float(one.dx[0]),
-            merged=merged[0], merged_chord=merged[1], merged_chat=merged[2],
-            merged_normal=merged[3],
-            smoothing_passes=tuple(int(v) for v in one.smoothing_passes[0]),
-            line_iterations=int(one.line_iterations[0]), n_gap=int(one.n_gap[0]),
-        )
+        kw = {f.name: getattr(wb, f.name)[k] for f in fields(WingBatch)
+              if f.name != "skeleton"}
+        kw.update(t=float(kw["t"]), dx=float(kw["dx"]), n_gap=int(kw["n_gap"]),
+                  line_iterations=int(kw["line_iterations"]),
+                  smoothing_passes=tuple(int(v) for v in kw["smoothing_passes"]))
+        return cls(skeleton=wb.skeleton.take(k), merged=merged[0], merged_chord=merged[1],
+                   merged_chat=merged[2], merged_normal=merged[3], **kw)
 
 
 def build_wing(t: float, gait: GaitParams, wing: WingParams,

@@ -15,7 +15,7 @@ import numpy as np
 
 from .aero import Frame, FrameCache, FrameStack, loads_batch
 from .lifting_line import WingGeometry
-from .params import JACOBIAN_MODES, BirdParams
+from .params import JACOBIAN_MODES, AeroParams, BirdParams
 
 __all__ = [
     "BirdModel",
@@ -33,11 +33,14 @@ _MAX_SHARED_CACHES = 8
 
 
 def _shared_cache(p: BirdParams, maxsize: int) -> FrameCache:
-    """Frame cache shared by all parameter sets with the same wing, gait, disc and aero."""
-    key = (p.wing, p.gait, p.disc, p.aero, maxsize)
+    """Frame cache shared by all parameter sets with the same wing, gait, discretisation, lift
+    slope and circulation mode (frames do not depend on the body, the shoulder offset, the
+    parity tolerance or the Jacobian method)."""
+    aero = AeroParams(lift_slope=p.aero.lift_slope, circulation=p.aero.circulation)
+    key = (p.wing, p.gait, p.disc, aero, maxsize)
     fc = _FRAME_CACHES.get(key)
     if fc is None:
-        fc = FrameCache(p.wing, p.gait, p.disc, p.aero, maxsize=maxsize)
+        fc = FrameCache(p.wing, p.gait, p.disc, aero, maxsize=maxsize)
         _FRAME_CACHES[key] = fc
         if len(_FRAME_CACHES) > _MAX_SHARED_CACHES:
             _FRAME_CACHES.popitem(last=False)
@@ -168,12 +171,17 @@ class BirdModel:
         if isinstance(cache_size, bool) or not isinstance(cache_size, int) or cache_size < 1:
             raise ValueError(f"cache_size must be a positive int, got {cache_size!r}")
         self.params = params
+        self._cache_size = cache_size
         self._frames = _shared_cache(params, cache_size)
         b = params.body
         self._m, self._I, self._g, self._rho = b.mass, b.I_yy, b.g, b.rho
         self._rz = params.r_sh_z
 
     # ------------------------------------------------------------------ internals
+    def __reduce__(self):
+        # pickle the parameters only; the frame cache is rebuilt on demand in the new process
+        return (BirdModel, (self.params, self._cache_size))
+
     def __repr__(self):
         return f"BirdModel(A_sx={self.params.amplitude_deg:g} deg, SM={self.params.SM:g}, " \
                f"circulation={self.params.aero.circulation!r})"
@@ -230,8 +238,8 @@ class BirdModel:
             missing = [tk for tk in ut.tolist() if tk not in fc]
             if missing:
                 fc.prefetch(missing)  # one vectorised build for all missing instants
-        if len(ut) == 1:
-            res = kernel(self.frame(float(ut[0])), Xf)
+        if len(ut) <= 1:  # one instant (or an empty batch)
+            res = kernel(self.frame(float(ut[0]) if len(ut) else 0.0), Xf)
             return tuple(r.reshape(X.shape[:-1] + r.shape[1:]) for r in res)
         if len(Xf) <= 4 * len(ut):
             # few states per instant: gather per-state frame data, one vectorised kernel call
