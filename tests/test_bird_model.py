@@ -30,7 +30,6 @@ from flapenv.models.bird import (
     jacobian,
     vector_field,
 )
-from flapenv.models.bird.kinematics import skeleton
 from flapenv.models.bird.lifting_line import (
     _smooth_triggers,
     build_wings,
@@ -354,6 +353,15 @@ def test_batched_equals_loop(direct, parity):
             np.testing.assert_allclose(f[i], model.f(float(ts[i]), xs[i]), rtol=0, atol=1e-12)
             np.testing.assert_allclose(J[i], model.dfdx(float(ts[i]), xs[i]), rtol=0,
                                        atol=1e-10)
+        # exact load derivatives; many states at two instants (grouped path)
+        _, dL = model.load_derivatives(ts, xs)
+        for i in np.ndindex(3, 5):
+            np.testing.assert_array_equal(dL[i], model.load_derivatives(float(ts[i]), xs[i])[1])
+        t2 = np.where(np.arange(15).reshape(3, 5) % 2 == 0, 0.01, 0.2)
+        L2 = model.loads(t2, xs)
+        for i in np.ndindex(3, 5):
+            np.testing.assert_allclose(L2[i], model.loads(float(t2[i]), xs[i]), rtol=0,
+                                       atol=1e-12)
     # scalar t broadcast over a batch, and t of shape (5,) broadcast against (3, 5)
     np.testing.assert_allclose(direct.f(0.1, xs)[1, 2], direct.f(0.1, xs[1, 2]), atol=1e-12)
     t5 = np.linspace(0, T, 5)

@@ -100,9 +100,10 @@ def test_bench_bird_model(capsys):
         for k, v in rows.items():
             print(f"  {k:58s} {v:9.1f} us")
         f1, f64 = rows["f, 1 state (cached frame)"], rows["f, 64 states (cached frame)"]
-        print(f"  ratio f(64 states) / (64 x f(1 state))                     {f64 / (64 * f1):9.3f}")
-        print(f"  ratio on-demand / vectorised frame build                   "
-              f"{rows['frame build, one instant (2 wing geometries + matrices)'] / rows['frame build per instant, 600 instants vectorised']:9.1f}")
+        one = rows["frame build, one instant (2 wing geometries + matrices)"]
+        vec = rows["frame build per instant, 600 instants vectorised"]
+        print(f"  {'ratio f(64 states) / (64 x f(1 state))':58s} {f64 / (64 * f1):9.3f}")
+        print(f"  {'ratio on-demand / vectorised frame build':58s} {one / vec:9.1f}")
         print(f"  one LM pass workload (592 f + 232 f_and_dfdx, {n_frames} frames): "
               f"cold {cold * 1e3:.0f} ms, warm {warm * 1e3:.0f} ms")
     assert np.isfinite(list(rows.values())).all()

@@ -12,7 +12,19 @@ Quick start
 >>> A = model.dfdx(0.0, [16.0, 0.5, 0.1, 0.01])          # (4, 4)
 
 Uniform interface for generic analysis code: ``vector_field(t, x, p)`` and ``jacobian(t, x, p)``
-with ``p`` a :class:`BirdParams`, a :class:`BirdModel` or None.
+with ``p`` a :class:`BirdParams`, a :class:`BirdModel` or None (bound methods ``model.f`` and
+``model.dfdx`` accept and ignore ``p``).
+
+Performance model: everything that depends only on time and gait (geometry at t and t - delta_kin,
+kinematic velocity, influence matrices, the factorised lifting-line solve) is a cached *frame*
+per float time (shared by all parameter sets with the same gait/wing/discretisation); the state
+part is one vectorised kernel over states (..., 4). ``model.prefetch(times)`` builds the frames
+of a known time grid in one vectorised pass (~7x cheaper per instant than on demand), and
+``model.f_and_dfdx`` returns both from one kernel call (variational equations).
+
+Modules: :mod:`.params` (frozen parameter dataclasses), :mod:`.kinematics` (joint laws, bones,
+feathers, edges), :mod:`.lifting_line` (resampling, smoothing, quarter-chord line, merging),
+:mod:`.aero` (frames, circulation, loads kernel), :mod:`.model` (public model).
 """
 
 from .params import (

@@ -1,0 +1,191 @@
+"""Linear feedback about a trim cycle: averaged LQR, Floquet-LQR on the cycle map, and the
+closed-loop Floquet multipliers they predict versus those of the full periodic model.
+
+Conventions. ``δx`` is the deviation of the state from the trim cycle at the current phase,
+``δu`` the deviation of the physical inputs from trim. A controller acts at the environment's
+``D`` control decisions per wingbeat and holds its input in between (sample and hold), exactly
+as the environments do; the gains live in physical units and the policies convert to and from
+the environments' normalised observations and actions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import control
+import numpy as np
+
+__all__ = [
+    "IntervalMaps",
+    "interval_maps",
+    "periodic_dlqr",
+    "averaged_lqr",
+    "floquet_lqr",
+    "closed_loop_monodromy",
+    "LinearDesign",
+]
+
+
+@dataclass
+class IntervalMaps:
+    """Linearised sampled-data dynamics over the ``D`` control intervals of one wingbeat:
+    ``δx_{j+1} = Φ_j δx_j + Γ_j δu_j`` (inputs held over interval ``j``)."""
+
+    Phi: np.ndarray  # (D, n, n)
+    Gamma: np.ndarray  # (D, n, n_u)
+    period: float
+
+    @property
+    def D(self) -> int:
+        return self.Phi.shape[0]
+
+    @property
+    def monodromy(self) -> np.ndarray:
+        M = np.eye(self.Phi.shape[1])
+        for P in self.Phi:
+            M = P @ M
+        return M
+
+    def wingbeat_input_matrix(self) -> np.ndarray:
+        """``Γ = ∂x(T)/∂u`` for an input held over the whole wingbeat."""
+        n = self.Phi.shape[1]
+        G = np.zeros((n, self.Gamma.shape[2]))
+        for P, Gj in zip(self.Phi, self.Gamma):
+            G = P @ G + Gj
+        return G
+
+
+def interval_maps(task, D: int, *, eps_x=None, eps_u=None) -> IntervalMaps:
+    """Central finite differences of the full periodic model over each control interval.
+
+    All ``D (2 n + 2 n_u)`` perturbed trajectories are integrated in one batched call of
+    ``task.advance`` (the same integrator the environments use).
+    """
+    tr = task.trim
+    nodes = tr.n_nodes
+    if nodes % D:
+        raise ValueError(f"D must divide the trim grid ({nodes} steps), got {D}")
+    m = nodes // D
+    h = tr.period / nodes
+    n, nu = task.n_state, task.n_action
+    ex = 1e-6 * np.maximum(task.state_scale, 1e-12) if eps_x is None else np.broadcast_to(eps_x, (n,))
+    eu = 1e-4 * task.action_scale if eps_u is None else np.broadcast_to(eps_u, (nu,))
+    ks = np.arange(D) * m
+    x0 = tr.x[ks]  # (D, n)
+    cols_x = np.concatenate([np.eye(n) * ex, -np.eye(n) * ex, np.zeros((2 * nu, n))])
+    cols_u = np.concatenate([np.zeros((2 * n, nu)), np.eye(nu) * eu, -np.eye(nu) * eu])
+    C = cols_x.shape[0]
+    X = (x0[:, None, :] + cols_x[None]).reshape(D * C, n)
+    U = np.broadcast_to(task.u_trim + cols_u[None], (D, C, nu)).reshape(D * C, nu)
+    T0 = np.repeat(tr.t[ks], C)
+    Xe = task.advance(T0, X, U, h, m).reshape(D, C, n)
+    Phi = np.swapaxes((Xe[:, :n] - Xe[:, n:2 * n]) / (2 * ex[None, :, None]), 1, 2)
+    Gam = np.swapaxes((Xe[:, 2 * n:2 * n + nu] - Xe[:, 2 * n + nu:]) / (2 * eu[None, :, None]), 1, 2)
+    return IntervalMaps(Phi, Gam, tr.period)
+
+
+def periodic_dlqr(Phi, Gamma, Q, R, *, tol=1e-12, max_sweeps=10000):
+    """Stationary solution of the periodic discrete Riccati equation (period ``D``).
+
+    Minimises ``Σ_k δx_kᵀ Q δx_k + δu_kᵀ R δu_k`` for ``δx_{k+1} = Φ_{k mod D} δx_k +
+    Γ_{k mod D} δu_k`` by backward Riccati sweeps over the period until the cost matrices repeat.
+    For ``D = 1`` this is ``control.dlqr`` (tested). Returns gains ``K`` (D, n_u, n) with
+    ``δu_j = −K_j δx_j`` and the periodic cost matrices ``P`` (D, n, n).
+    """
+    Phi, Gamma = np.asarray(Phi, float), np.asarray(Gamma, float)
+    D, n, _ = Phi.shape
+    Q, R = np.asarray(Q, float), np.asarray(R, float)
+    P_next = Q.copy()
+    K = np.zeros((D, Gamma.shape[2], n))
+    Ps = np.zeros((D, n, n))
+    for sweep in range(max_sweeps):
+        P_start = P_next.copy()
+        for j in range(D - 1, -1, -1):
+            A, B = Phi[j], Gamma[j]
+            S = R + B.T @ P_next @ B
+            K[j] = np.linalg.solve(S, B.T @ P_next @ A)
+            Pj = Q + A.T @ P_next @ (A - B @ K[j])
+            Ps[j] = 0.5 * (Pj + Pj.T)
+            P_next = Ps[j]
+        if np.max(np.abs(P_next - P_start)) <= tol * max(1.0, np.max(np.abs(P_next))):
+            return K, Ps
+    raise RuntimeError(f"periodic Riccati iteration did not converge in {max_sweeps} sweeps "
+                       "(is the pair stabilisable and (Q, Φ) detectable?)")
+
+
+@dataclass
+class LinearDesign:
+    """A linear feedback design: gains per control interval and what the design predicts."""
+
+    name: str
+    K: np.ndarray  # (D, n_u, n): δu = −K_j δx at decision j
+    predicted_multipliers: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    notes: dict = field(default_factory=dict)
+
+
+def averaged_lqr(A, B, Q, R, D: int, period: float, name="averaged LQR") -> LinearDesign:
+    """Continuous LQR on the averaged linear system ``δẋ = A δx + B δu`` (``control.lqr``).
+
+    The same gain is applied at every decision. Prediction: closed-loop multipliers
+    ``exp(λ_i(A − B K) T)``.
+    """
+    K, S, E = control.lqr(A, B, Q, R)
+    K = np.asarray(K)
+    pred = np.exp(np.asarray(E) * period)
+    order = np.argsort(-np.abs(pred))
+    return LinearDesign(name, np.broadcast_to(K, (D,) + K.shape).copy(), pred[order], np.asarray(Q), np.asarray(R),
+                        {"closed_loop_eigenvalues": np.asarray(E)[order], "open_loop_eigenvalues": np.linalg.eigvals(A)})
+
+
+def floquet_lqr(maps: IntervalMaps, Q, R, name="Floquet LQR") -> LinearDesign:
+    """Discrete LQR on the cycle map with periodic gains, one per control interval.
+
+    With one decision per wingbeat this is ``control.dlqr(Φ, Γ, Q, R)`` on
+    ``δx_{k+1} = Φ δx_k + Γ δu_k`` (Φ the monodromy, Γ = ∂x(T)/∂u); with ``D`` decisions per
+    wingbeat the periodic Riccati equation gives ``D`` gains. Prediction:
+    ``eig(Π_j (Φ_j − Γ_j K_j))``.
+    """
+    if maps.D == 1:
+        K, S, E = control.dlqr(maps.Phi[0], maps.Gamma[0], Q, R)
+        K = np.asarray(K)[None]
+    else:
+        K, _ = periodic_dlqr(maps.Phi, maps.Gamma, Q, R)
+    M = np.eye(maps.Phi.shape[1])
+    for P, G, Kj in zip(maps.Phi, maps.Gamma, K):
+        M = (P - G @ Kj) @ M
+    pred = np.linalg.eigvals(M)
+    pred = pred[np.argsort(-np.abs(pred))]
+    return LinearDesign(name, K, pred, np.asarray(Q), np.asarray(R), {"D": maps.D})
+
+
+def closed_loop_monodromy(task, K, *, saturate=True, eps=None):
+    """Closed-loop multipliers on the **full nonlinear periodic model**.
+
+    The sampled-data loop ``δu_j = −K_j δx_j`` (inputs held over each interval, clipped to the
+    environment's action range when ``saturate``) maps the state at the start of a wingbeat to
+    the state one wingbeat later. The trim cycle is a fixed point of that map (zero feedback on
+    it); the map's Jacobian there, by central differences with all columns batched, is the
+    closed-loop monodromy. Returns ``(multipliers, monodromy, fixed_point_residual)``.
+    """
+    tr = task.trim
+    K = np.asarray(K, float)
+    D = K.shape[0]
+    nodes = tr.n_nodes
+    m = nodes // D
+    h = tr.period / nodes
+    n = task.n_state
+    ex = 1e-6 * task.state_scale if eps is None else np.broadcast_to(eps, (n,))
+    X = np.concatenate([tr.x[:1], tr.x[0] + np.diag(ex), tr.x[0] - np.diag(ex)])
+    for j in range(D):
+        k = j * m
+        du = -(X - tr.x[k]) @ K[j].T
+        if saturate:
+            du = np.clip(du, -task.action_scale, task.action_scale)
+        X = task.advance(np.full(X.shape[0], tr.t[k]), X, task.u_trim + du, h, m)
+    resid = float(np.max(np.abs((X[0] - tr.x[-1]) / task.state_scale)))
+    M = ((X[1:n + 1] - X[n + 1:]) / (2 * ex[:, None])).T
+    mu = np.linalg.eigvals(M)
+    return mu[np.argsort(-np.abs(mu))], M, resid
