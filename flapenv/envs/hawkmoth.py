@@ -21,11 +21,12 @@ class HawkmothTask(FlierTask):
     """Hover of the three-DOF hawkmoth (``flapenv.models.hawkmoth``) with torque-harmonic control.
 
     Inputs: the flap torque ``τ = U1 cos ωt + U2 sin ωt``; actions modulate ``U1`` and ``U2``
-    about the trim values by ``±action_fraction · U†``. Why ±15 % of U†: lift scales with the
-    square of the flapping-velocity amplitude, so ±15 % torque is about ±30 % lift (±3 m/s² of
-    vertical acceleration authority) — enough to arrest the heave and pitch modes without
-    leaving the quasi-steady regime the model was derived for (a stroke amplitude change of
-    the same order, 60° ± 9°).
+    about the trim values by ``±action_fraction · U†``. Why ±5 % of U† by default: lift scales
+    with the square of the flapping-velocity amplitude, so ±5 % torque is about ±10 % lift
+    (±1 m/s² of vertical acceleration authority), a stroke-amplitude change of ±3° — well inside
+    the quasi-steady regime the model was derived for, and ten times what an LQR needs to hold
+    the default perturbations (its mean |a| is ≈ 0.1 at this scale); a larger range only makes
+    exploration noise a larger disturbance.
     """
 
     name = "HawkmothHover"
@@ -40,7 +41,7 @@ class HawkmothTask(FlierTask):
     reward_weights = np.array([1.0, 0.1, 1.0, 0.5, 0.1, 0.5])
 
     def __init__(self, params: Optional[hm.HawkmothParams] = None, trim: Optional[TrimCycle] = None,
-                 action_fraction: float = 0.15):
+                 action_fraction: float = 0.05):
         self.params = params or hm.HawkmothParams()
         self.trim = trim if trim is not None else load_trim("hawkmoth")
         af = float(action_fraction)
@@ -103,13 +104,13 @@ _COMMON_DOC = """
 
     ## Action space
     ``Box(-1, 1, (2,), float32)``: modulation of the torque harmonics about trim,
-    ``U1 = U1* + a[0]·0.15 U†``, ``U2 = U2* + a[1]·0.15 U†`` (U† = 4.353e-3 N·m, the paper's
+    ``U1 = U1* + a[0]·0.05 U†``, ``U2 = U2* + a[1]·0.05 U†`` (U† = 4.353e-3 N·m, the paper's
     reference torque), held over each control interval.
 
     | index | action | physical range |
     |---|---|---|
-    | 0 | dU1 (cosine harmonic) | ±0.15 U† = ±6.5e-4 N·m |
-    | 1 | dU2 (sine harmonic) | ±0.15 U† |
+    | 0 | dU1 (cosine harmonic) | ±0.05 U† = ±2.2e-4 N·m |
+    | 1 | dU2 (sine harmonic) | ±0.05 U† |
 
     ## Observation space
     ``Box(float32, (10,))``, finite bounds:
@@ -157,7 +158,7 @@ _COMMON_DOC = """
     ``gust=None`` (``True``, a dict or a :class:`~flapenv.envs.disturbances.DiscreteGust`;
     vertical gusts only — the model restrains forward motion), ``turbulence=None`` (vertical
     component used), ``randomize={}`` (``{"mass": 0.1, "inertia": 0.1}``: relative ± ranges of
-    body mass and pitch inertia per episode), ``action_fraction=0.15``, ``params``
+    body mass and pitch inertia per episode), ``action_fraction=0.05``, ``params``
     (:class:`~flapenv.models.hawkmoth.HawkmothParams`), ``render_mode``.
 
     ## Version history
@@ -182,7 +183,7 @@ class HawkmothHoverEnv(FlierEnv):
 
     def __init__(self, render_mode=None, *, decisions_per_wingbeat=4, max_wingbeats=40, perturbation=0.5,
                  perturbation_direction="random", gust=None, turbulence=None, randomize=None,
-                 action_fraction=0.15, params=None, trim=None):
+                 action_fraction=0.05, params=None, trim=None):
         task, cfg = _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, max_wingbeats,
                                      perturbation, perturbation_direction, gust, turbulence, randomize)
         super().__init__(task, cfg, render_mode)
@@ -193,7 +194,7 @@ class HawkmothHoverVectorEnv(FlierVectorEnv):
 
     def __init__(self, num_envs=1, max_episode_steps=None, render_mode=None, *, decisions_per_wingbeat=4,
                  max_wingbeats=40, perturbation=0.5, perturbation_direction="random", gust=None, turbulence=None,
-                 randomize=None, action_fraction=0.15, params=None, trim=None):
+                 randomize=None, action_fraction=0.05, params=None, trim=None):
         task, cfg = _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, max_wingbeats,
                                      perturbation, perturbation_direction, gust, turbulence, randomize)
         super().__init__(task, cfg, num_envs, max_episode_steps, render_mode)

@@ -49,8 +49,10 @@ d_ac = ¾c − k (hinge line parallel to a straight trailing edge, spec §4.1); 
 I_z = I_x + I_y, products of inertia neglected, D = c̄ d̂ (paper App. D, spec §5.2); σ switch
 impulse-free (spec §2.2).
 
-API: :func:`Z`, :func:`Y`, :func:`ZY`, :func:`f` (harmonic torque), :func:`f_tau` (given torque)
-and the exact Jacobians :func:`dZdx`, :func:`dYdx`, :func:`dfdx`, all batched over ``x[..., 6]``;
+API: :func:`Z`, :func:`Y`, :func:`ZY`, :func:`f` (harmonic torque), :func:`f_tau` (given torque),
+:func:`f_env` (per-member torques, vertical gust, body mass / pitch inertia perturbations, for the
+environments), :func:`eom_terms` (kernel on generic arithmetic, e.g. Taylor jets) and the exact
+Jacobians :func:`dZdx`, :func:`dYdx`, :func:`dfdx`, all batched over ``x[..., 6]``;
 :func:`eom` (M, rhs); the single-body (servo-driven wing) model of spec §8.5
 (:func:`single_body_f`, :func:`single_body_dfdx`); :func:`torque`; :func:`energy` (T + V);
 :func:`aero_loads`, :func:`generalized_aero_forces`, :func:`section_kinematics`; and the sympy
@@ -85,6 +87,8 @@ __all__ = [
     "ZY",
     "f",
     "f_tau",
+    "f_env",
+    "eom_terms",
     "dZdx",
     "dYdx",
     "dfdx",
@@ -104,6 +108,7 @@ __all__ = [
 STATE_NAMES = ("z", "phi", "theta", "w", "phi_dot", "theta_dot")
 THETA_ROWS = ("paper", "consistent")
 SIGN_MODES = ("smooth", "exact")
+AR_CONVENTIONS = ("semi", "full")
 #: The paper's rounded mean chord (App. D) [m]; not used: c̄ = S/R instead (spec §5.1 [CHOICE]).
 C_BAR_PAPER = 0.0183
 #: Stroke-plane-angle bound: |beta_b| < pi/2 keeps the stroke plane recognisably horizontal.
@@ -182,6 +187,10 @@ class HawkmothParams:
         Stroke-plane inclination to the body x–y plane [rad]. [CHOICE] spec §2.4: 0.
     a0 : float
         2-D lift-curve slope used in the Helmbold formula [1/rad]. [CHOICE] spec §4.6: 2π.
+    ar_convention : {"semi", "full"}
+        Aspect ratio in the Helmbold formula: "semi" (default) AR = R²/S of one wing (spec §4.6,
+        C_Lα = 3.261); "full" AR = (2R)²/(2S) = 2R²/S (the full-span convention the spec rejects,
+        C_Lα = 4.45). [CHOICE] spec §4.6, kept as a flag for the sensitivity study.
     n_smooth : float or None
         Sign-smoothing constant n [s] of h(φ̇) = (2/π) atan(n φ̇); None → computed from Φ and ω
         (spec §7.3), see :attr:`n`.
@@ -211,6 +220,7 @@ class HawkmothParams:
     g: float = 9.81  # m/s^2, spec §5.3 [CHOICE]
     beta_b: float = 0.0  # rad, spec §2.4 [CHOICE]
     a0: float = 2.0 * math.pi  # 1/rad, spec §4.6 [CHOICE]
+    ar_convention: str = "semi"  # spec §4.6 [CHOICE]: AR = R^2/S ("semi") or 2R^2/S ("full")
     n_smooth: Optional[float] = None  # s, spec §7.3 [CHOICE]: None -> from Phi and omega
     # --- flags ---
     theta_row: str = "paper"  # spec §3.6
@@ -233,6 +243,7 @@ class HawkmothParams:
         _real(self, "n_smooth", lo=0.0, allow_none=True)
         _choice(self, "theta_row", THETA_ROWS)
         _choice(self, "sign_mode", SIGN_MODES)
+        _choice(self, "ar_convention", AR_CONVENTIONS)
         if isinstance(self.sign_My, bool) or self.sign_My not in (-1, 1):
             raise ValueError(f"HawkmothParams.sign_My must be -1 or +1, got {self.sign_My!r}")
         object.__setattr__(self, "sign_My", int(self.sign_My))
@@ -366,8 +377,9 @@ class HawkmothParams:
     # --- aerodynamics (spec §4.6, §7.2) ---
     @property
     def AR(self) -> float:
-        """Aspect ratio of one wing R² / S [-] (spec §4.6)."""
-        return self.R**2 / self.S
+        """Aspect ratio used for C_Lα [-]: R² / S of one wing (``ar_convention="semi"``, spec §4.6)
+        or 2R²/S (``"full"``)."""
+        return self.R**2 / self.S * (2.0 if self.ar_convention == "full" else 1.0)
 
     @functools.cached_property
     def C_La(self) -> float:
@@ -921,6 +933,106 @@ def f(t, x, p=None, U=None, sigma=None):
     p = _params(p)
     U1, U2 = _U(p, U)
     return f_tau(x, torque(t, U1, U2, p.omega), p, sigma)
+
+
+def _per_member(v, shape, name):
+    """None or an array broadcastable to the batch shape (finite)."""
+    if v is None:
+        return None
+    a = np.asarray(v, dtype=float)
+    try:
+        np.broadcast_shapes(a.shape, shape)
+    except ValueError:
+        raise ValueError(f"{name} must broadcast to the batch shape {shape}, got shape {a.shape}") from None
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
+    return a
+
+
+def f_env(t, x, p=None, U1=None, U2=0.0, w_gust=None, mass_scale=None, inertia_scale=None):
+    """Vector field for the environments: :func:`f` with a vertical gust and per-member mass and
+    pitch-inertia perturbations, all batched.
+
+    Parameters
+    ----------
+    t : float or array_like
+        Time [s], broadcastable to ``x.shape[:-1]``.
+    x : array_like, shape (..., 6)
+        States [z, φ, θ, w, φ̇, θ̇].
+    p : HawkmothParams or None
+    U1, U2 : float or array_like
+        Torque amplitudes [N m] of τ = U1 cos ωt + U2 sin ωt, each broadcastable to the batch
+        (per-member values allowed); U1 = None → U†.
+    w_gust : float or array_like or None
+        Vertical gust speed [m/s], positive **down** (inertial z). The aerodynamics sees the
+        body heave velocity relative to the air, w − w_gust; inertia, gravity and the kinematic
+        row ż = w see the inertial w. This is exact for this model: w enters the right-hand side
+        only through Q_aero (f_c and Q_grav are w-free; M depends on q and σ only).
+    mass_scale : float or array_like or None
+        Relative body-mass change δ_m: m_b → m_b (1 + δ_m) (wing mass unchanged), i.e.
+        M11 = m_v + δ_m m_b and the weight m_v g + δ_m m_b g — the only places m_v enters.
+    inertia_scale : float or array_like or None
+        Relative body pitch-inertia change δ_I: I_yb → I_yb (1 + δ_I) (enters M33 only).
+
+    Returns
+    -------
+    ndarray, shape (..., 6)
+        With all extras None/zero it equals :func:`f` (same kernel, same arithmetic).
+    """
+    p = _params(p)
+    x = _state(x)
+    shape = x.shape[:-1]
+    wg = _per_member(w_gust, shape, "w_gust")
+    dm = _per_member(mass_scale, shape, "mass_scale")
+    dI = _per_member(inertia_scale, shape, "inertia_scale")
+    if wg is not None and np.any(wg != 0.0):
+        xa = x.copy()
+        xa[..., 3] = x[..., 3] - wg  # air-relative heave velocity, for the kernel only
+    else:
+        xa = x
+    at, _ = _atoms(xa, p, None)
+    out = list(_eom_kernel(p.theta_row).values(p, *at))
+    if dm is not None:
+        out[0] = out[0] + dm * p.m_b  # M11 = m_v
+        out[9] = out[9] + dm * (p.m_b * p.g)  # weight in the z-equation
+    if dI is not None:
+        out[8] = out[8] + dI * p.I_yb  # M33 ∋ I_yb (both θ-row variants)
+    if U1 is None:
+        U1 = p.U_dagger
+    tau = torque(t, np.asarray(U1, dtype=float), np.asarray(U2, dtype=float), p.omega)
+    acc = _matvec(_inv3(out[:9]), [out[9], out[10] + tau, out[11]])
+    bshape = np.broadcast_shapes(shape, np.shape(tau), *(np.shape(v) for v in (dm, dI) if v is not None))
+    return _stack([x[..., 3], x[..., 4], x[..., 5]] + acc, bshape)
+
+
+def eom_terms(p, sphi, cphi, sth, cth, w, phi_dot, theta_dot, sigma, derivatives=False):
+    """Entries of M (9, row-major) and rhs (3) of M q̈ = rhs + e_φ τ from the kernel atoms.
+
+    The generated kernel is a polynomial in the atoms (sin φ, cos φ, sin θ', cos θ', w, φ̇, θ̇,
+    σ) with θ' = θ + β_b, evaluated with ``+``, ``-``, ``*`` and integer powers only, so the atoms
+    may be any objects supporting that arithmetic with floats (numpy arrays, or e.g. truncated
+    Taylor series for exact higher derivatives along a curve). Identically zero entries come
+    back as the int 0.
+
+    Parameters
+    ----------
+    p : HawkmothParams or None
+    sphi, cphi, sth, cth, w, phi_dot, theta_dot, sigma
+        The atoms (σ is the stroke sign, not computed here).
+    derivatives : bool
+        Also return the derivatives of the 12 entries with respect to (φ, θ, w, φ̇, θ̇, σ),
+        σ held independent of φ̇ (chain rule through σ(φ̇) is the caller's business).
+
+    Returns
+    -------
+    list
+        12 entries, or 12 × 7 entries (values, then one block of 12 per variable in the order
+        above) with ``derivatives=True``.
+    """
+    p = _params(p)
+    k = _eom_kernel(p.theta_row)
+    args = (sphi, cphi, sth, cth, w, phi_dot, theta_dot, sigma)
+    return list(k.full(p, *args) if derivatives else k.values(p, *args))
 
 
 def _jacobian_blocks(x, p, sigma):

@@ -1,0 +1,66 @@
+import control
+import numpy as np
+import pytest
+
+import flapenv
+from controllers.evaluate import evaluate_policy
+from controllers.linear import closed_loop_monodromy, floquet_lqr, interval_maps, periodic_dlqr
+from controllers.policies import LinearPolicy, ZeroPolicy
+from flapenv.envs.hawkmoth import HawkmothTask
+
+
+@pytest.fixture(scope="module")
+def hawkmoth():
+    task = HawkmothTask()
+    maps = interval_maps(task, 4)
+    Q = np.diag(task.reward_weights / task.state_scale ** 2)
+    R = np.diag(1.0 / task.action_scale ** 2)
+    return task, maps, Q, R
+
+
+def test_interval_maps_reproduce_floquet_multipliers(hawkmoth):
+    task, maps, Q, R = hawkmoth
+    mu = np.linalg.eigvals(maps.monodromy)
+    ref = task.trim.multipliers
+    np.testing.assert_allclose(np.sort_complex(mu), np.sort_complex(ref), atol=1e-5)
+
+
+def test_periodic_riccati_with_one_interval_is_dlqr(hawkmoth):
+    task, maps, Q, R = hawkmoth
+    Phi, Gam = maps.monodromy, maps.wingbeat_input_matrix()
+    K1, _ = periodic_dlqr(Phi[None], Gam[None], Q, R)
+    K2, _, _ = control.dlqr(Phi, Gam, Q, R)
+    np.testing.assert_allclose(K1[0], K2, rtol=1e-8, atol=1e-12 * np.abs(K2).max())
+
+
+def test_floquet_lqr_stabilises_cycle_map_and_full_model(hawkmoth):
+    task, maps, Q, R = hawkmoth
+    des = floquet_lqr(maps, Q, R)
+    assert np.max(np.abs(des.predicted_multipliers)) < 1.0
+    mu, M, resid = closed_loop_monodromy(task, des.K, saturate=False)
+    assert resid < 1e-6  # the trim cycle is a fixed point of the closed-loop wingbeat map
+    assert np.max(np.abs(mu)) < 1.0
+    np.testing.assert_allclose(np.sort_complex(mu), np.sort_complex(des.predicted_multipliers), atol=1e-4)
+
+
+def test_linear_policy_reads_phase_and_scales(hawkmoth):
+    task, maps, Q, R = hawkmoth
+    K = np.zeros((4, 2, 6))
+    K[1, 0, 2] = 1.0  # only at decision 1: δU1 = −δθ
+    pol = LinearPolicy(K, task.state_scale, task.action_scale)
+    obs = np.zeros(10, np.float32)
+    obs[2] = 0.5  # δθ = 0.05 rad
+    obs[6], obs[7] = np.cos(np.pi / 2), np.sin(np.pi / 2)  # phase 1/4 -> decision 1
+    a, _ = pol.predict(obs)
+    assert a[0] == pytest.approx(np.clip(-0.05 / task.action_scale[0], -1, 1)) and a[1] == 0
+    obs[6], obs[7] = 1.0, 0.0  # decision 0: no gain
+    assert np.all(pol.predict(obs)[0] == 0)
+
+
+def test_lqr_succeeds_where_open_loop_fails(hawkmoth):
+    task, maps, Q, R = hawkmoth
+    pol = LinearPolicy.from_design(floquet_lqr(maps, Q, R), task)
+    closed = evaluate_policy(pol, flapenv.HAWKMOTH_ID, 20, seed=123)
+    open_ = evaluate_policy(ZeroPolicy(2), flapenv.HAWKMOTH_ID, 20, seed=123)
+    assert closed["success_rate"] == 1.0 and open_["success_rate"] == 0.0
+    assert open_["mean_time_in_envelope_s"] < closed["mean_time_in_envelope_s"]
