@@ -135,8 +135,9 @@ def continue_orbits(
             h_cur = 0.5 * step
         if not ok:
             break
-        if s_done:
-            h_full = None
+        h_full = None
+        if bar is not None:
+            bar.update(1)
     if bar is not None:
         bar.close()
     mult = np.array([s.multipliers for s in sols]) if sols else np.zeros((0, 0))

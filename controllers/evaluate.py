@@ -6,8 +6,9 @@ gusts and parameter randomisation — and the closed-loop Floquet multipliers ea
 predicts versus those measured on the full periodic model. It writes a Markdown table, ``--json``
 and plots.
 
-Success: the flier stays inside the envelope for the whole episode and ends near the trim cycle
-(normalised deviation ``‖δx/s‖ ≤ near``, default 0.5 = the default initial perturbation size).
+Success: the flier stays inside the envelope for the whole episode and ends near the trim cycle:
+the reward's weighted deviation ``sqrt(Σ wᵢ (δxᵢ/sᵢ)²) ≤ near`` at the last decision (default
+0.5, the size of the default initial perturbation).
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ def evaluate_policy(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=None, 
         final_dev = np.where(alive[:, None], dev, final_dev)
         alive &= ~term
     venv.close()
-    dist = np.linalg.norm(final_dev / core.scale, axis=-1)
+    dist = np.sqrt(np.sum(core.weights * (final_dev / core.scale) ** 2, axis=-1))
     success = alive & (dist <= near)
     out = {
         "success_rate": float(np.mean(success)),

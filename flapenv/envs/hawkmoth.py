@@ -98,7 +98,7 @@ _COMMON_DOC = """
     and pitch ``θ`` plus the flapping wing (flap angle ``φ``) as a third body, wing inertia
     included, flapping driven by the torque ``τ = U1 cos ωt + U2 sin ωt`` (f = 26.3 Hz). The env
     integrates the **full time-periodic model** (``flapenv.models.hawkmoth``, fixed-step RK4 on
-    the trim cycle's own grid of 240 steps per wingbeat) around its hover cycle, a periodic orbit
+    the trim cycle's own grid of 120 steps per wingbeat) around its hover cycle, a periodic orbit
     found by shooting and verified by Floquet analysis (one unstable oscillatory pair, |μ| ≈ 1.6
     per wingbeat; shipped in ``flapenv/data/hawkmoth_trim.npz``).
 
@@ -153,7 +153,7 @@ _COMMON_DOC = """
     basis: for the linearised flow ``cᵢ`` grows as ``μᵢ`` per wingbeat), ``integration_ok``.
 
     ## Arguments
-    ``decisions_per_wingbeat=4`` (must divide 240), ``max_wingbeats=40``, ``perturbation=0.5``,
+    ``decisions_per_wingbeat=4`` (must divide 120), ``max_wingbeats=40``, ``perturbation=0.5``,
     ``perturbation_direction="random"`` (or ``"unstable"``, ``"stable"``, an array),
     ``gust=None`` (``True``, a dict or a :class:`~flapenv.envs.disturbances.DiscreteGust`;
     vertical gusts only — the model restrains forward motion), ``turbulence=None`` (vertical

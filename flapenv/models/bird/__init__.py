@@ -24,7 +24,9 @@ of a known time grid in one vectorised pass (~7x cheaper per instant than on dem
 
 Modules: :mod:`.params` (frozen parameter dataclasses), :mod:`.kinematics` (joint laws, bones,
 feathers, edges), :mod:`.lifting_line` (resampling, smoothing, quarter-chord line, merging),
-:mod:`.aero` (frames, circulation, loads kernel), :mod:`.model` (public model).
+:mod:`.aero` (frames, circulation, loads kernel), :mod:`.model` (public model),
+:mod:`.actuated` (batched vector field with per-member flapping amplitude, shoulder offset, wind,
+mass and inertia scales: :class:`ActuatedBird`, :func:`f_actuated`).
 """
 
 from .params import (
@@ -49,8 +51,10 @@ from .model import (
     vector_field,
     wing_to_body,
 )
+from .actuated import ActuatedBird, body_wind, f_actuated
 
 __all__ = [
+    "ActuatedBird",
     "AeroParams",
     "BirdGeometry",
     "BirdModel",
@@ -63,6 +67,8 @@ __all__ = [
     "JOINT_NAMES",
     "JointLaw",
     "WingParams",
+    "body_wind",
+    "f_actuated",
     "fixed_frame_velocities",
     "get_model",
     "jacobian",
