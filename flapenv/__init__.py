@@ -23,6 +23,13 @@ def _register():
             vector_entry_point="flapenv.envs.hawkmoth:HawkmothHoverVectorEnv",
             max_episode_steps=160,  # 40 wingbeats at 4 decisions per wingbeat
         )
+    if BIRD_ID not in registry:
+        register(
+            id=BIRD_ID,
+            entry_point="flapenv.envs.bird:BirdFlightEnv",
+            vector_entry_point="flapenv.envs.bird:BirdFlightVectorEnv",
+            max_episode_steps=80,  # 40 wingbeats (10 s) at 2 decisions per wingbeat
+        )
 
 
 _register()

@@ -115,3 +115,41 @@ def load_trim(name: str) -> TrimCycle:
     if not path.exists():
         raise FileNotFoundError(f"no shipped trim cycle {path}; run `python -m flapenv.trim --regenerate`")
     return TrimCycle.load(path)
+
+
+# -- regeneration -----------------------------------------------------------------------------
+#: grid (RK4 steps per wingbeat) on which each shipped cycle is solved and the env steps
+GRID_STEPS = {"hawkmoth": 120, "bird": 160}
+
+
+def solve_trim(name: str) -> TrimCycle:
+    """Solve a model's trim cycle afresh (what ``--regenerate`` writes)."""
+    if name == "hawkmoth":
+        from .analyses.hawkmoth import hover_trim_cycle
+
+        return hover_trim_cycle(n_steps=GRID_STEPS["hawkmoth"])
+    if name == "bird":
+        from .analyses.bird import bird_trim_cycle
+
+        return bird_trim_cycle(n_steps=GRID_STEPS["bird"])
+    raise ValueError(f"name must be 'hawkmoth' or 'bird', got {name!r}")
+
+
+def main(argv=None):
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m flapenv.trim",
+                                 description="Show or regenerate the shipped trim cycles.")
+    ap.add_argument("--regenerate", action="store_true", help="re-solve and overwrite flapenv/data/*_trim.npz")
+    ap.add_argument("names", nargs="*", default=["hawkmoth", "bird"], choices=["hawkmoth", "bird"])
+    args = ap.parse_args(argv)
+    for name in args.names:
+        tc = solve_trim(name) if args.regenerate else load_trim(name)
+        if args.regenerate:
+            print(f"wrote {tc.save(DATA_DIR / f'{name}_trim.npz')}")
+        mu = ", ".join(f"{m.real:.4f}{m.imag:+.4f}j" for m in tc.multipliers)
+        print(f"{name}: T = {tc.period:.6g} s, {tc.n_nodes} steps, inputs {tc.inputs}, multipliers [{mu}]")
+
+
+if __name__ == "__main__":
+    main()

@@ -72,6 +72,7 @@ __all__ = [
     "hover_orbit",
     "hover_orbit_reference",
     "hover_trim_cycle",
+    "rk4_convergence",
     "single_body_jacobian",
     "high_frequency_params",
     "CHOICES",
@@ -850,12 +851,11 @@ def hover_orbit_reference(p=None, U2=None, x_guess=None, U1_guess=None, rtol: fl
 
     def flow(x0, U1):
         def rhs(t, y):
-            x = y[:6]
-            J = hm.dfdx(t, x, p, U=(U1, U2))
+            fx, J, Yx = hm.f_dfdx(t, y[:6], p, U=(U1, U2))
             out = np.empty(48)
-            out[:6] = hm.f(t, x, p, U=(U1, U2))
+            out[:6] = fx
             out[6:42] = (J @ y[6:42].reshape(6, 6)).ravel()
-            out[42:] = J @ y[42:] + hm.Y(x, p)[...] * math.cos(w * t)
+            out[42:] = J @ y[42:] + Yx * math.cos(w * t)
             return out
 
         y0 = np.concatenate([x0, np.eye(6).ravel(), np.zeros(6)])
@@ -886,6 +886,19 @@ def hover_orbit_reference(p=None, U2=None, x_guess=None, U1_guess=None, rtol: fl
         U_R_over_U_dagger=math.hypot(U1, U2) / Ud, monodromy=Phi, multipliers=mu, exponents=expo,
         nit=it, nfev=nfev, rtol=rtol,
     )
+
+
+def rk4_convergence(p=None, steps=(240, 480, 960, 1920), U2: float = 0.0, base=None):
+    """RK4 hover orbits at several step counts (each continued from ``base``, default the
+    480-step orbit): list of dicts with n_steps, success, U_R_over_U_dagger, multipliers."""
+    p = _p(p)
+    base = base if base is not None else hover_orbit(p, U2=U2)
+    out = []
+    for n in steps:
+        r = hover_orbit(p, U2=U2, n_steps=int(n), x_guess=base.x0, U1_guess=base.U1)
+        out.append(dict(n_steps=int(n), success=bool(r.success), nit=int(r.nit),
+                        U_R_over_U_dagger=r.U_R_over_U_dagger, multipliers=r.multipliers))
+    return out
 
 
 def hover_trim_cycle(p=None, n_steps: int = 480):
@@ -950,12 +963,15 @@ def CHOICES(p=None):
     ]
 
 
-def sensitivity(p=None, n_steps: int = 480, progress=None, base_orbit=None):
+def sensitivity(p=None, n_steps: int = 480, progress=None, base_orbit=None, reference: bool = True):
     """Unstable pair (exact averaged eigenvalue, Floquet multiplier and exponent) for each
     [CHOICE] alternative (:func:`CHOICES`), θ-row variant of ``p``.
 
-    Each orbit is continued from the default one (``base_orbit`` or solved here) in the U2 = 0
-    gauge. Returns a list of dicts.
+    Each orbit is solved by RK4 shooting (``n_steps``, U2 = 0 gauge, continued from the default
+    orbit ``base_orbit``) and, with ``reference=True``, refined by the adaptive DOP853 Newton
+    (:func:`hover_orbit_reference`): RK4 multipliers at 480 steps can be off by up to ~0.2 when a
+    stroke reversal falls unluckily on the grid (docs/hawkmoth.md). Returns a list of dicts
+    (``floq_*`` from the reference, ``rk4_*`` from RK4).
     """
     p = _p(p)
     base = base_orbit if base_orbit is not None else hover_orbit(p, U2=0.0, n_steps=n_steps)
@@ -976,11 +992,19 @@ def sensitivity(p=None, n_steps: int = 480, progress=None, base_orbit=None):
         orb = hover_orbit(q, U2=0.0, n_steps=n_steps, x_guess=base.x0, U1_guess=base.U1 * scale)
         if not orb.success:
             orb = hover_orbit(q, U2=0.0, n_steps=n_steps)
-        row.update(floq_success=bool(orb.success), U_R=orb.U_R_over_U_dagger,
-                   floq_unstable=unstable_pair(orb.multipliers, discrete=True),
-                   floq_heave=heave_mode(orb.multipliers, discrete=True),
-                   floq_modes=mode_structure(orb.multipliers, discrete=True))
-        mu = row["floq_unstable"]
-        row["floq_exponent"] = None if mu is None else complex(np.log(abs(mu)) + 1j * np.angle(mu)) / q.period
+        row.update(rk4_success=bool(orb.success), rk4_U_R=orb.U_R_over_U_dagger,
+                   rk4_unstable=unstable_pair(orb.multipliers, discrete=True))
+        if reference and orb.success:
+            ref = hover_orbit_reference(q, U2=0.0, x_guess=orb.x0, U1_guess=orb.U1, rtol=1e-10,
+                                        tol=1e-8, max_iter=3)
+            mult, ok, UR = ref.multipliers, bool(ref.success), ref.U_R_over_U_dagger
+        else:
+            mult, ok, UR = orb.multipliers, bool(orb.success), orb.U_R_over_U_dagger
+        mu = unstable_pair(mult, discrete=True)
+        row.update(floq_success=ok, U_R=UR, floq_unstable=mu,
+                   floq_heave=heave_mode(mult, discrete=True),
+                   floq_modes=mode_structure(mult, discrete=True),
+                   floq_exponent=None if mu is None else complex(np.log(abs(mu)) + 1j * np.angle(mu)) / q.period,
+                   floq_method="DOP853 reference" if reference and orb.success else f"RK4 {n_steps}")
         rows.append(row)
     return rows

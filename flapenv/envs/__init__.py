@@ -2,6 +2,8 @@
 
 from .base import FlierEnv, FlierVectorEnv
 from .disturbances import DiscreteGust, Turbulence
+from .bird import BirdFlightEnv, BirdFlightVectorEnv
 from .hawkmoth import HawkmothHoverEnv, HawkmothHoverVectorEnv
 
-__all__ = ["FlierEnv", "FlierVectorEnv", "DiscreteGust", "Turbulence", "HawkmothHoverEnv", "HawkmothHoverVectorEnv"]
+__all__ = ["FlierEnv", "FlierVectorEnv", "DiscreteGust", "Turbulence", "HawkmothHoverEnv", "HawkmothHoverVectorEnv",
+           "BirdFlightEnv", "BirdFlightVectorEnv"]

@@ -8,6 +8,7 @@ __all__ = ["SideViewRenderer"]
 
 COLORS = {
     "body": (40, 40, 40),
+    "body_open": (40, 40, 40),
     "wing": (30, 90, 200),
     "feather": (90, 140, 220),
     "ghost": (190, 190, 190),

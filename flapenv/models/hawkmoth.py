@@ -88,6 +88,7 @@ __all__ = [
     "f",
     "f_tau",
     "f_env",
+    "f_dfdx",
     "eom_terms",
     "dZdx",
     "dYdx",
@@ -1035,9 +1036,10 @@ def eom_terms(p, sphi, cphi, sth, cth, w, phi_dot, theta_dot, sigma, derivatives
     return list(k.full(p, *args) if derivatives else k.values(p, *args))
 
 
-def _jacobian_blocks(x, p, sigma):
+def _jacobian_blocks(x, p, sigma, with_values=False):
     """R (3, 10, ...): R[:, :5] = ∂(Z rows 3–5)/∂(φ, θ, w, φ̇, θ̇), R[:, 5:] the same for Y
-    (the z column and the kinematic rows are trivial)."""
+    (the z column and the kinematic rows are trivial). ``with_values``: also the acceleration
+    part of Z and of Y (lists of 3) from the same kernel call."""
     p = _params(p)
     x = _state(x)
     at, dsig = _atoms(x, p, sigma)
@@ -1066,7 +1068,8 @@ def _jacobian_blocks(x, p, sigma):
     Mi_arr = np.empty((3, 3) + shape)
     for i, v in enumerate(Mi):
         Mi_arr[i // 3, i % 3] = v
-    return np.einsum("ik...,kc...->ic...", Mi_arr, G)
+    R = np.einsum("ik...,kc...->ic...", Mi_arr, G)
+    return (R, acc, yv) if with_values else R
 
 
 def _jac_from_blocks(R, kinematic, tau=None, part=None):
@@ -1104,6 +1107,22 @@ def dfdx(t, x, p=None, U=None, sigma=None):
     tau = torque(t, U1, U2, p.omega)
     shape = np.broadcast_shapes(R.shape[2:], np.shape(tau))
     return _jac_from_blocks(np.broadcast_to(R, (3, 10) + shape), True, tau=np.broadcast_to(tau, shape))
+
+
+def f_dfdx(t, x, p=None, U=None, sigma=None):
+    """:func:`f`, :func:`dfdx` and :func:`Y` from one kernel evaluation (e.g. for adaptive
+    integration of the variational equations). Returns (f (..., 6), J (..., 6, 6), Y (..., 6))."""
+    p = _params(p)
+    x = _state(x)
+    U1, U2 = _U(p, U)
+    R, acc, yv = _jacobian_blocks(x, p, sigma, with_values=True)
+    tau = torque(t, U1, U2, p.omega)
+    shape = np.broadcast_shapes(R.shape[2:], np.shape(tau))
+    tau_b = np.broadcast_to(tau, shape)
+    J = _jac_from_blocks(np.broadcast_to(R, (3, 10) + shape), True, tau=tau_b)
+    fx = _stack([x[..., 3], x[..., 4], x[..., 5]] + [_add(a, _mul(y_, tau)) for a, y_ in zip(acc, yv)], shape)
+    Yx = _stack([0.0, 0.0, 0.0] + list(yv), shape)
+    return fx, J, Yx
 
 
 def eom(x, p=None, sigma=None):

@@ -49,3 +49,16 @@ def test_env_throughput(env_id):
         raw = _rate(lambda: v.task.advance(T, X, U, c.h, c.m))
         print(f"  vector N={N}: {r * N:.0f} env-steps/s ({r * N / beats:.0f} wingbeats/s); raw model "
               f"{raw * N:.0f} member-intervals/s -> env overhead {raw / r - 1:.1%}")
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_soak_million_random_steps(env_id):
+    """10⁶ random-action env steps (1000 members × 1000 decisions): no non-finite output."""
+    v = gym.make_vec(env_id, num_envs=1000, vectorization_mode="vector_entry_point")
+    v.reset(seed=0)
+    rng = np.random.default_rng(0)
+    t0 = time.perf_counter()
+    for _ in range(1000):
+        obs, r, term, trunc, _ = v.step(rng.uniform(-1, 1, v.action_space.shape))
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(r))
+    print(f"\n{env_id}: 1e6 random steps finite ({time.perf_counter() - t0:.0f} s)")

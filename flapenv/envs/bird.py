@@ -1,0 +1,200 @@
+"""``flapenv/BirdFlight-v0``: the longitudinal flapping bird around its Floquet-verified
+level-flight limit cycle."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from analysis import rk4
+
+from ..models.bird import BirdParams
+from ..models.bird.actuated import ActuatedBird
+from ..trim import TrimCycle, load_trim
+from .base import FlierEnv, FlierVectorEnv, make_config
+from .core import FlierTask
+
+__all__ = ["BirdTask", "BirdFlightEnv", "BirdFlightVectorEnv"]
+
+
+class BirdTask(FlierTask):
+    """Level flight of the northern bald ibis model (``flapenv.models.bird``).
+
+    Inputs: the shoulder flapping amplitude ``A_sx`` [deg] and the shoulder's fore–aft position
+    relative to the centre of mass ``r_sh_z`` [m] (negative = ahead of the CG) — the two levers
+    the bird paper identifies: the amplitude sets the climb rate (its sweep 40°…46° spans
+    descending to climbing flight), the shoulder position sets the pitch stability margin (its
+    SM sweep moves the shoulder 3.5…6.5 cm ahead of the CG). Action ranges ±3° (inside the
+    paper's 40°…46° family around level flight at 43.3°) and ±1 cm (±5 % SM, inside the paper's
+    SM study).
+    """
+
+    name = "BirdFlight"
+    state_names = ("u", "w", "q", "theta")
+    action_names = ("dA_sx", "dr_sh_z")
+    randomizable = ("mass", "inertia", "root_offset")
+
+    # u, w [m/s], q [rad/s], θ [rad]
+    state_scale = np.array([0.5, 0.5, 0.5, 0.05])
+    envelope = np.array([5.0, 5.0, 5.0, 0.5])
+    reward_weights = np.array([1.0, 1.0, 0.5, 1.0])
+
+    def __init__(self, params: Optional[BirdParams] = None, trim: Optional[TrimCycle] = None,
+                 amplitude_range_deg: float = 3.0, root_range_m: float = 0.01):
+        self.params = params or BirdParams()
+        self.trim = trim if trim is not None else load_trim("bird")
+        for name, v, hi in (("amplitude_range_deg", amplitude_range_deg, 10.0), ("root_range_m", root_range_m, 0.03)):
+            if not (np.isfinite(v) and 0 < v <= hi):
+                raise ValueError(f"{name} must be in (0, {hi}], got {v}")
+        self.u_trim = np.array([np.degrees(self.trim.inputs["A_sx"]), self.trim.inputs["r_sh_z"]])
+        self.action_scale = np.array([float(amplitude_range_deg), float(root_range_m)])
+        self.bird = ActuatedBird(self.params)
+        self._geo_models = {}
+
+    def __getstate__(self):
+        d = dict(self.__dict__)
+        d["_geo_models"] = {}
+        return d
+
+    def rhs(self, t, x, u, wind=None, mods=None):
+        rz = u[..., 1]
+        ms = Is = None
+        if mods:
+            rz = rz + mods.get("root_offset", 0.0)
+            ms = 1.0 + mods["mass"] if "mass" in mods else None
+            Is = 1.0 + mods["inertia"] if "inertia" in mods else None
+        return self.bird.f(t, x, u[..., 0], rz, wind, ms, Is)
+
+    def advance(self, t, x, u, h, n_steps, wind=None, mods=None):
+        t = np.asarray(t, float)
+        return rk4(lambda tt, xx, _: self.rhs(tt, xx, u, wind, mods), t, x, t + n_steps * h, n_steps).x
+
+    def draw_mods(self, rng, spec, n):
+        out = super().draw_mods(rng, spec, n)
+        if "mass" in out and np.any(out["mass"] <= -1) or "inertia" in out and np.any(out["inertia"] <= -1):
+            raise ValueError("randomize: mass and inertia ranges must be < 1 (relative)")
+        return out
+
+    def view_centre(self, t, x_ref):
+        return np.zeros(2)
+
+    def side_view(self, t, x, u):
+        from ..models.bird import get_model
+
+        A = round(float(u[0]), 3)
+        mdl = self._geo_models.get(A)
+        if mdl is None:
+            mdl = self._geo_models[A] = get_model(self.params.with_amplitude(A))
+        geo = mdl.geometry(float(t))
+        th = x[3]
+        c, s = np.cos(th), np.sin(th)
+        rz = float(u[1])
+
+        def to_view(p):  # wing frame W (x span, y up, z back), shoulder origin -> (x fwd, z up)
+            fwd, up = -(p[:, 2] + rz), p[:, 1]
+            return np.stack([c * fwd - s * up, s * fwd + c * up], -1)
+
+        ang = np.linspace(0, 2 * np.pi, 25)
+        body = np.stack([0.22 * np.cos(ang) + 0.02, 0.05 * np.sin(ang)], -1)
+        body = np.stack([c * body[:, 0] - s * body[:, 1], s * body[:, 0] + c * body[:, 1]], -1)
+        head = np.array([[0.24, 0.0], [0.34, 0.02], [0.46, -0.06]])  # neck and the ibis' long bill
+        head = np.stack([c * head[:, 0] - s * head[:, 1], s * head[:, 0] + c * head[:, 1]], -1)
+        return [(body, "body"), (head, "body_open"), (to_view(geo.leading_edge), "wing"), (to_view(geo.trailing_edge), "feather")]
+
+
+_COMMON_DOC = """
+    ## Description
+    The longitudinal flapping bird of Ducci et al. (J. Nonlinear Sci. 2021), a northern bald ibis
+    (1.2 kg) with a morphing wing of 3 bones and 7 master feathers flapping at 4 Hz,
+    quasi-steady lifting-line aerodynamics with a straight wake and 4-state body dynamics
+    ``(u, w, q, θ)``. The env integrates the **full time-periodic model**
+    (``flapenv.models.bird``, circulation solved directly, RK4 on the trim cycle's own grid of
+    160 steps per wingbeat) around its **level-flight** limit cycle (flapping amplitude
+    A_sx* ≈ 43.3°, zero mean climb rate), found by shooting with the amplitude free and verified
+    by Floquet analysis (one unstable real mode, μ ≈ 1.40 per wingbeat: doubling in about two
+    wingbeats; shipped in ``flapenv/data/bird_trim.npz``).
+
+    ## Action space
+    ``Box(-1, 1, (2,), float32)``, held over each control interval:
+
+    | index | action | physical range |
+    |---|---|---|
+    | 0 | dA_sx: shoulder flapping amplitude | A_sx* ± 3° |
+    | 1 | dr_sh_z: shoulder (wing-root) fore–aft position | −5 cm ± 1 cm (ahead of the CG) |
+
+    ## Observation space
+    ``Box(float32, (8,))``, finite bounds:
+
+    | index | observation | unit / scaling | bound |
+    |---|---|---|---|
+    | 0 | (u − u*)/0.5 | forward body-axis velocity deviation / 0.5 m/s | ±10 |
+    | 1 | (w − w*)/0.5 | downward body-axis velocity deviation / 0.5 m/s | ±10 |
+    | 2 | (q − q*)/0.5 | pitch-rate deviation / 0.5 rad/s | ±10 |
+    | 3 | (θ − θ*)/0.05 | pitch deviation / 0.05 rad | ±10 |
+    | 4, 5 | cos, sin of the wingbeat phase | — | ±1 |
+    | 6, 7 | previous action | — | ±1 |
+
+    ``*`` = the trim cycle at the current phase: airspeed, attitude and rates, as a bird senses
+    them (vestibular system, vision, airflow on the feathers).
+
+    ## Rewards
+    ``r = exp(−½ Σ wᵢ (δxᵢ/sᵢ)²) − 0.05·mean(a²)`` with the scales of the observation table and
+    weights ``(1, 1, 0.5, 1)``; 0 on the terminating step.
+
+    ## Starting state
+    On the trim cycle at a random control-decision phase plus a perturbation of normalised size
+    ``perturbation`` (default 0.5) in a random direction or along the unstable/stable Floquet
+    eigenvectors transported to that phase; overridable per reset via ``options``.
+
+    ## Episode end
+    *Terminated* when ``|δx| > (5 m/s, 5 m/s, 5 rad/s, 0.5 rad)`` or the integration becomes
+    non-finite. *Truncated* after ``max_episode_steps`` (registered: 40 wingbeats = 10 s).
+
+    ## Info
+    ``phase``, ``wingbeat``, ``deviation``, ``floquet_coordinates``, ``integration_ok`` (as in
+    the hawkmoth env).
+
+    ## Arguments
+    ``decisions_per_wingbeat=2`` (must divide 160), ``max_wingbeats=40``, ``perturbation=0.5``,
+    ``perturbation_direction="random"``, ``gust=None`` (vertical or horizontal 1 − cos gust),
+    ``turbulence=None`` (both components), ``randomize={}`` (``{"mass": 0.1, "inertia": 0.1,
+    "root_offset": 0.005}``: relative ranges for mass and pitch inertia, metres for the shoulder
+    position), ``amplitude_range_deg=3``, ``root_range_m=0.01``, ``params``
+    (:class:`~flapenv.models.bird.BirdParams`), ``render_mode``.
+
+    ## Version history
+    * v0: initial version.
+"""
+
+
+def _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat, max_wingbeats,
+                     perturbation, perturbation_direction, gust, turbulence, randomize):
+    task = BirdTask(params, trim, amplitude_range_deg, root_range_m)
+    cfg = make_config(task, decisions_per_wingbeat=decisions_per_wingbeat, max_wingbeats=max_wingbeats,
+                      perturbation=perturbation, perturbation_direction=perturbation_direction,
+                      gust=gust, turbulence=turbulence, randomize=randomize)
+    return task, cfg
+
+
+class BirdFlightEnv(FlierEnv):
+    __doc__ = "Flapping bird in level flight around its Floquet-verified limit cycle.\n" + _COMMON_DOC
+    render_scale = 1.4
+
+    def __init__(self, render_mode=None, *, decisions_per_wingbeat=2, max_wingbeats=40, perturbation=0.5,
+                 perturbation_direction="random", gust=None, turbulence=None, randomize=None,
+                 amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None):
+        task, cfg = _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
+                                     max_wingbeats, perturbation, perturbation_direction, gust, turbulence, randomize)
+        super().__init__(task, cfg, render_mode)
+
+
+class BirdFlightVectorEnv(FlierVectorEnv):
+    __doc__ = "Native vector version of :class:`BirdFlightEnv` (same arguments plus ``num_envs``).\n" + FlierVectorEnv.__doc__
+
+    def __init__(self, num_envs=1, max_episode_steps=None, render_mode=None, *, decisions_per_wingbeat=2,
+                 max_wingbeats=40, perturbation=0.5, perturbation_direction="random", gust=None, turbulence=None,
+                 randomize=None, amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None):
+        task, cfg = _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
+                                     max_wingbeats, perturbation, perturbation_direction, gust, turbulence, randomize)
+        super().__init__(task, cfg, num_envs, max_episode_steps, render_mode)
