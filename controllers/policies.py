@@ -26,7 +26,10 @@ class LinearPolicy:
 
     Reads the environment's observation ``[δx/s, cos φ, sin φ, a_prev]``: ``δx`` is recovered
     with the task's scales ``s`` and the decision index ``j`` from the phase; the action is
-    ``clip(δu / action_scale, −1, 1)``.
+    ``clip(δu / action_scale, −1, 1)``. ``K`` holds ``D`` gains per wingbeat; when the
+    environment decides more often than ``D`` times per wingbeat, the policy updates only at
+    the phases ``j/D`` and holds its previous action (read from the observation) in between —
+    the sample-and-hold the design assumed.
     """
 
     def __init__(self, K, state_scale, action_scale, name="linear"):
@@ -51,7 +54,11 @@ class LinearPolicy:
         o = obs[None] if single else obs
         dev = o[:, : self.n] * self.s
         phase = np.mod(np.arctan2(o[:, self.n + 1], o[:, self.n]) / (2 * np.pi), 1.0)
-        j = np.rint(phase * self.D).astype(int) % self.D
+        pd = phase * self.D
+        j = np.rint(pd).astype(int) % self.D
+        update = np.abs(pd - np.rint(pd)) < 1e-4
         du = -np.einsum("bij,bj->bi", self.K[j], dev)
-        act = np.clip(du / self.a, -1.0, 1.0).astype(np.float32)
+        act = np.clip(du / self.a, -1.0, 1.0)
+        act = np.where(update[:, None], act, o[:, self.n + 2:self.n + 2 + self.a.size])
+        act = act.astype(np.float32)
         return (act[0] if single else act), state

@@ -64,3 +64,51 @@ def test_lqr_succeeds_where_open_loop_fails(hawkmoth):
     open_ = evaluate_policy(ZeroPolicy(2), flapenv.HAWKMOTH_ID, 20, seed=123)
     assert closed["success_rate"] == 1.0 and open_["success_rate"] == 0.0
     assert open_["mean_time_in_envelope_s"] < closed["mean_time_in_envelope_s"]
+
+
+@pytest.fixture(scope="module", params=["hawkmoth", "bird"])
+def designs(request):
+    import gymnasium as gym
+
+    from controllers.evaluate import ALIASES, classical_designs
+
+    env = gym.make(ALIASES[request.param]).unwrapped
+    return request.param, env.task, classical_designs(request.param, env.task, env.core.cfg.decisions_per_wingbeat)
+
+
+def test_averaged_lqr_stabilises_averaged_and_full_system(designs):
+    alias, task, cd = designs
+    des, mu, resid = cd["designs"]["averaged LQR"]
+    ev = des.notes["closed_loop_eigenvalues"]
+    assert np.all(ev.real < 0)  # averaged closed loop: open left half-plane
+    assert np.max(np.abs(mu)) < 1.0  # full periodic model: inside the unit circle
+    assert resid < 1e-6
+    # the open-loop averaged model has the right instability count (one unstable mode/pair)
+    n_unstable_avg = np.sum(cd["averaged_model"].eigenvalues.real > 1e-9)
+    assert n_unstable_avg == np.sum(np.abs(task.trim.multipliers) > 1 + 1e-9)
+
+
+def test_floquet_lqr_stabilises_both_models(designs):
+    alias, task, cd = designs
+    des, mu, _ = cd["designs"]["Floquet LQR"]
+    assert np.max(np.abs(mu)) < 1.0
+    np.testing.assert_allclose(np.sort_complex(mu), np.sort_complex(des.predicted_multipliers), atol=1e-4)
+
+
+def test_ppo_smoke_train_save_reload_evaluate(tmp_path):
+    from controllers.ppo import PPOConfig, SB3Policy, make_ppo, make_training_env
+
+    cfg = PPOConfig(n_envs=8, n_steps=32, batch_size=64, n_epochs=1, total_timesteps=512)
+    env = make_training_env(flapenv.HAWKMOTH_ID, cfg.n_envs, seed=0)
+    model = make_ppo(env, cfg, seed=0)
+    model.learn(total_timesteps=cfg.total_timesteps)
+    assert model.num_timesteps >= 512
+    model.save(tmp_path / "m")
+    env.save(str(tmp_path / "vn.pkl"))
+    pol = SB3Policy.load(tmp_path / "m.zip", tmp_path / "vn.pkl")
+    res = evaluate_policy(pol, flapenv.HAWKMOTH_ID, 4, seed=0, max_episode_steps=8)
+    assert 0.0 <= res["success_rate"] <= 1.0 and np.isfinite(res["mean_cost"])
+    a1, _ = pol.predict(np.zeros(10, np.float32))
+    a2, _ = SB3Policy(model, env).predict(np.zeros(10, np.float32))  # live statistics
+    assert a1.shape == (2,) and np.all(np.abs(a1) <= 1)
+    np.testing.assert_allclose(a1, a2, atol=1e-6)  # the saved statistics are the live ones

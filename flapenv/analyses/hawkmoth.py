@@ -963,48 +963,38 @@ def CHOICES(p=None):
     ]
 
 
-def sensitivity(p=None, n_steps: int = 480, progress=None, base_orbit=None, reference: bool = True):
+def sensitivity(p=None, progress=None, base_orbit=None, n_steps: int = 240, rtol: float = 1e-9):
     """Unstable pair (exact averaged eigenvalue, Floquet multiplier and exponent) for each
     [CHOICE] alternative (:func:`CHOICES`), θ-row variant of ``p``.
 
-    Each orbit is solved by RK4 shooting (``n_steps``, U2 = 0 gauge, continued from the default
-    orbit ``base_orbit``) and, with ``reference=True``, refined by the adaptive DOP853 Newton
-    (:func:`hover_orbit_reference`): RK4 multipliers at 480 steps can be off by up to ~0.2 when a
-    stroke reversal falls unluckily on the grid (docs/hawkmoth.md). Returns a list of dicts
-    (``floq_*`` from the reference, ``rk4_*`` from RK4).
+    Floquet data come from the adaptive DOP853 Newton (:func:`hover_orbit_reference`, ``rtol``),
+    started from a coarse RK4 orbit (``n_steps`` per period, U2 = 0 gauge, continued from the
+    default orbit ``base_orbit``). RK4 multipliers are not used here: at 480 steps they can be off
+    by up to ~0.2 when a stroke reversal falls unluckily on the grid (docs/hawkmoth.md).
+    Returns a list of dicts.
     """
     p = _p(p)
-    base = base_orbit if base_orbit is not None else hover_orbit(p, U2=0.0, n_steps=n_steps)
+    base = base_orbit if base_orbit is not None else hover_orbit(p, U2=0.0, n_steps=n_steps, tol=1e-7)
     rows = []
     items = CHOICES(p)
     it = progress(items) if progress is not None else items
     for label, change in it:
         q = dataclasses.replace(p, **change)
         row = dict(choice=label, change=change, U_dagger=q.U_dagger, C_L_alpha=q.C_La)
-        try:
-            av = averaged_analysis(q, "exact", "U2=0")
-            row.update(avg_success=av.success, avg_unstable=unstable_pair(av.eigenvalues),
-                       avg_modes=av.modes, A63=av.A63, avg_U_R=av.U_R_over_U_dagger,
-                       avg_heave=heave_mode(av.eigenvalues))
-        except Exception as exc:  # report, do not abort the table
-            row.update(avg_success=False, avg_error=str(exc))
+        av = averaged_analysis(q, "exact", "U2=0")
+        row.update(avg_success=av.success, avg_unstable=unstable_pair(av.eigenvalues),
+                   avg_modes=av.modes, A63=av.A63, avg_U_R=av.U_R_over_U_dagger,
+                   avg_heave=heave_mode(av.eigenvalues))
         scale = q.U_dagger / p.U_dagger
-        orb = hover_orbit(q, U2=0.0, n_steps=n_steps, x_guess=base.x0, U1_guess=base.U1 * scale)
+        orb = hover_orbit(q, U2=0.0, n_steps=n_steps, x_guess=base.x0, U1_guess=base.U1 * scale, tol=1e-7)
         if not orb.success:
-            orb = hover_orbit(q, U2=0.0, n_steps=n_steps)
-        row.update(rk4_success=bool(orb.success), rk4_U_R=orb.U_R_over_U_dagger,
-                   rk4_unstable=unstable_pair(orb.multipliers, discrete=True))
-        if reference and orb.success:
-            ref = hover_orbit_reference(q, U2=0.0, x_guess=orb.x0, U1_guess=orb.U1, rtol=1e-10,
-                                        tol=1e-8, max_iter=3)
-            mult, ok, UR = ref.multipliers, bool(ref.success), ref.U_R_over_U_dagger
-        else:
-            mult, ok, UR = orb.multipliers, bool(orb.success), orb.U_R_over_U_dagger
+            orb = hover_orbit(q, U2=0.0, n_steps=n_steps, tol=1e-7)
+        ref = hover_orbit_reference(q, U2=0.0, x_guess=orb.x0, U1_guess=orb.U1, rtol=rtol, tol=1e-8)
+        mult = ref.multipliers
         mu = unstable_pair(mult, discrete=True)
-        row.update(floq_success=ok, U_R=UR, floq_unstable=mu,
+        row.update(floq_success=bool(ref.success), U_R=ref.U_R_over_U_dagger, floq_unstable=mu,
                    floq_heave=heave_mode(mult, discrete=True),
                    floq_modes=mode_structure(mult, discrete=True),
-                   floq_exponent=None if mu is None else complex(np.log(abs(mu)) + 1j * np.angle(mu)) / q.period,
-                   floq_method="DOP853 reference" if reference and orb.success else f"RK4 {n_steps}")
+                   floq_exponent=None if mu is None else complex(np.log(abs(mu)) + 1j * np.angle(mu)) / q.period)
         rows.append(row)
     return rows

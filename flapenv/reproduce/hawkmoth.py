@@ -20,7 +20,7 @@ from flapenv.models.hawkmoth import HawkmothParams
 
 from .common import Row
 
-__all__ = ["run", "PAPER"]
+__all__ = ["run", "analyse_variant", "PAPER", "SPEC"]
 
 #: The paper's numbers (spec §10; paper eqs. 25, 26, 29, 30, 31 and §§4.2–4.5).
 PAPER = dict(
@@ -77,8 +77,16 @@ def _ref_dict(r):
                 modes=ha.mode_structure(r.multipliers, discrete=True))
 
 
-def _analyse_variant(name, progress_update, fast=False):
-    """All analyses for one θ-row variant; returns the JSON-able dict and the objects."""
+def analyse_variant(name, progress_update=None, fast=False):
+    """All analyses for one θ-row variant (``"paper"`` or ``"consistent"``).
+
+    Returns ``(data, objects)``: the JSON-able dict of ``variants.<name>`` and the analysis
+    objects (``p``, ``ex``, ``tr`` — :class:`~flapenv.analyses.hawkmoth.AveragedAnalysis`;
+    ``orb``, ``orb0``, ``hf`` — shooting results; ``ref`` — DOP853 reference). ``fast`` skips the
+    RK4 step-convergence study.
+    """
+    if progress_update is None:
+        progress_update = lambda: None  # noqa: E731
     p = HawkmothParams(theta_row=name)
     Ud = p.U_dagger
     out = dict(U_dagger=Ud, C_L_alpha=p.C_La, k_L=p.k_L, I_F=p.I_F, m_w=p.m_w, m_v=p.m_v, n=p.n,
@@ -130,10 +138,11 @@ def _analyse_variant(name, progress_update, fast=False):
     t0 = time.perf_counter()
     orb = ha.hover_orbit(p, U2=0.07 * Ud)  # the paper's gauge (eq. 29)
     t_shoot = time.perf_counter() - t0
-    orb0 = ha.hover_orbit(p, U2=0.0)
+    xg0, U1g0 = ha.orbit_time_shift(orb, p, 0.0)
+    orb0 = ha.hover_orbit(p, U2=0.0, x_guess=xg0, U1_guess=U1g0)
     progress_update()
-    ref = ha.hover_orbit_reference(p, U2=0.07 * Ud, x_guess=orb.x0, U1_guess=orb.U1)
-    ref0 = ha.hover_orbit_reference(p, U2=0.0, x_guess=orb0.x0, U1_guess=orb0.U1)
+    ref = ha.hover_orbit_reference(p, U2=0.07 * Ud, x_guess=orb.x0, U1_guess=orb.U1, rtol=1e-11)
+    ref0 = ha.hover_orbit_reference(p, U2=0.0, x_guess=orb0.x0, U1_guess=orb0.U1, rtol=1e-11)
     # grid-aligned gauge: the same RK4 orbit shifted by 7 grid steps (discrete time-shift symmetry)
     psi = math.atan2(orb.U2, orb.U1) - 2 * math.pi * 7 / orb.steps_per_period
     UR = math.hypot(orb.U1, orb.U2)
@@ -141,7 +150,7 @@ def _analyse_variant(name, progress_update, fast=False):
     orb_al = ha.hover_orbit(p, U2=UR * math.sin(psi), x_guess=xg, U1_guess=U1g)
     progress_update()
     hf = ha.hover_orbit(ha.high_frequency_params(p), U2=0.0)
-    conv = [] if fast else ha.rk4_convergence(p, steps=(240, 960, 1920), U2=0.0, base=orb0)
+    conv = [] if (fast or name != "paper") else ha.rk4_convergence(p, steps=(240, 960, 1920), U2=0.0, base=orb0)
     conv.insert(1 if conv else 0, dict(n_steps=480, success=bool(orb0.success), nit=int(orb0.nit),
                                        U_R_over_U_dagger=orb0.U_R_over_U_dagger, multipliers=orb0.multipliers))
     progress_update()
@@ -161,7 +170,7 @@ def _analyse_variant(name, progress_update, fast=False):
         rk4_convergence=conv,
     )
     out["shooting"] = sh
-    objs.update(orb=orb, orb0=orb0, ref=ref, hf=hf)
+    objs.update(orb=orb, orb0=orb0, orb_aligned=orb_al, ref=ref, ref0=ref0, hf=hf)
     # ---- single body
     out["single_body"] = dict(A=ha.single_body_jacobian(p), x_sb=["theta", "w", "theta_dot"])
     return out, objs
@@ -366,7 +375,7 @@ def run(figures_dir=None, progress=True, fast=False):
     timings = {}
     for name in ("paper", "consistent"):
         t0 = time.perf_counter()
-        data["variants"][name], objs[name] = _analyse_variant(name, step, fast=fast)
+        data["variants"][name], objs[name] = analyse_variant(name, step, fast=fast)
         timings[name] = time.perf_counter() - t0
     if not fast:
         t0 = time.perf_counter()
