@@ -106,7 +106,8 @@ def main(argv=None):
             if not args.no_progress:
                 from tqdm.auto import tqdm
 
-                self.bar = tqdm(total=total, initial=model.num_timesteps if args.resume else 0, desc=f"PPO {args.env}", unit="step")
+                self.bar = tqdm(total=total, initial=model.num_timesteps if args.resume else 0, desc=f"PPO {args.env}", unit="step",
+                                disable=None)  # no bar when stderr is not a terminal (CI logs)
 
         def _on_step(self):
             if self.bar is not None:

@@ -48,7 +48,7 @@ class PPOConfig:
 
 PPO_CONFIGS = {
     flapenv.HAWKMOTH_ID: PPOConfig(),
-    flapenv.BIRD_ID: PPOConfig(n_envs=32, n_steps=128, gamma=0.99, total_timesteps=400_000),
+    flapenv.BIRD_ID: PPOConfig(n_envs=32, n_steps=64, batch_size=512, gamma=0.98, total_timesteps=200_000),
 }
 
 

@@ -447,3 +447,84 @@ def test_bad_types_and_shapes_raise():
         hm.Z(np.zeros(5))
     with pytest.raises(TypeError):
         hm.Z(np.zeros(6), p="paper")
+
+
+# --------------------------------------------------------------------------------------------
+# Environment-facing field f_env (per-member torques, gust, mass / inertia perturbations)
+# --------------------------------------------------------------------------------------------
+
+
+def _env_batch(n=7, seed=11):
+    rng = np.random.default_rng(seed)
+    x = random_states(rng, n)
+    t = rng.uniform(0, P_PAPER.period, n)
+    U1 = P_PAPER.U_dagger * (1 + 0.1 * rng.normal(size=n))
+    U2 = 0.1 * P_PAPER.U_dagger * rng.normal(size=n)
+    return rng, x, t, U1, U2
+
+
+@pytest.mark.parametrize("p", [P_PAPER, P_CONS], ids=["paper", "consistent"])
+def test_f_env_zero_extras_equals_f(p):
+    _, x, t, U1, U2 = _env_batch()
+    z = np.zeros(x.shape[0])
+    ref = hm.f(t, x, p, U=(U1, U2))
+    assert np.array_equal(hm.f_env(t, x, p, U1, U2), ref)
+    assert np.allclose(hm.f_env(t, x, p, U1, U2, w_gust=z, mass_scale=z, inertia_scale=z), ref,
+                       rtol=1e-14, atol=1e-12)
+
+
+@pytest.mark.parametrize("p", [P_PAPER, P_CONS], ids=["paper", "consistent"])
+def test_f_env_constant_gust_shifts_w_in_the_aerodynamics_only(p):
+    # direct computation: M q̈ = rhs(x) − Q_aero(x) + Q_aero(x with w − w_g) + e_φ τ, with the
+    # separately generated generalized_aero_forces; ż = w stays inertial.
+    _, x, t, U1, U2 = _env_batch()
+    wg = 0.7
+    xs = x.copy()
+    xs[:, 3] -= wg
+    M, rhs = hm.eom(x, p)
+    rhs = rhs - hm.generalized_aero_forces(x, p) + hm.generalized_aero_forces(xs, p)
+    rhs[:, 1] += hm.torque(t, U1, U2, p.omega)
+    acc = np.linalg.solve(M, rhs[..., None])[..., 0]
+    want = np.concatenate([x[:, 3:], acc], axis=1)
+    got = hm.f_env(t, x, p, U1, U2, w_gust=wg)
+    assert np.allclose(got, want, rtol=1e-10, atol=1e-8)
+    assert np.array_equal(got[:, 0], x[:, 3])
+
+
+@pytest.mark.parametrize("p", [P_PAPER, P_CONS], ids=["paper", "consistent"])
+def test_f_env_per_member_arrays_equal_scalar_loop(p):
+    rng, x, t, U1, U2 = _env_batch()
+    n = x.shape[0]
+    wg, dm, dI = rng.normal(0, 0.5, n), rng.uniform(-0.2, 0.2, n), rng.uniform(-0.2, 0.2, n)
+    got = hm.f_env(t, x, p, U1, U2, w_gust=wg, mass_scale=dm, inertia_scale=dI)
+    for i in range(n):
+        # independent route for the mass/inertia change: a modified parameter set (wing mass kept)
+        q = dataclasses.replace(p, m_b=p.m_b * (1 + dm[i]), I_yb=p.I_yb * (1 + dI[i]),
+                                wing_mass_fraction=p.wing_mass_fraction / (1 + dm[i]))
+        one = hm.f_env(t[i], x[i], q, U1[i], U2[i], w_gust=wg[i])
+        assert np.allclose(got[i], one, rtol=1e-10, atol=1e-9)
+        assert np.allclose(got[i], hm.f_env(t[i], x[i], p, U1[i], U2[i], wg[i], dm[i], dI[i]), rtol=1e-13, atol=1e-11)
+
+
+def test_f_env_bad_shapes_raise():
+    _, x, t, U1, U2 = _env_batch()
+    with pytest.raises(ValueError, match="w_gust"):
+        hm.f_env(t, x, P_PAPER, U1, U2, w_gust=np.zeros(3))
+    with pytest.raises(ValueError, match="mass_scale"):
+        hm.f_env(t, x, P_PAPER, U1, U2, mass_scale=np.nan)
+
+
+def test_f_dfdx_matches_separate_calls():
+    _, x, t, U1, U2 = _env_batch()
+    fx, J, Yx = hm.f_dfdx(t, x, P_CONS, U=(U1, U2))
+    assert np.allclose(fx, hm.f(t, x, P_CONS, U=(U1, U2)), rtol=1e-13, atol=1e-10)
+    assert np.allclose(J, hm.dfdx(t, x, P_CONS, U=(U1, U2)), rtol=1e-13, atol=1e-10)
+    assert np.allclose(Yx, hm.Y(x, P_CONS), rtol=1e-13, atol=1e-10)
+
+
+def test_ar_convention_flag():
+    full = HawkmothParams(ar_convention="full")
+    assert full.AR == pytest.approx(2 * P_PAPER.AR)
+    assert agrees_printed(full.C_La, "4.45")
+    with pytest.raises(ValueError, match="ar_convention"):
+        HawkmothParams(ar_convention="half")

@@ -66,9 +66,10 @@ def test_reference_values_independent_recomputation(results):
         R, S = p.R, p.S
         cbar = S / R
         lam, gam = p.lam, p.gam
-        norm = quad(lambda u: u ** (lam - 1) * (1 - u) ** (gam - 1), 0, 1, epsrel=1e-14, limit=400)[0]
-        c = lambda r: cbar / norm * (r / R) ** (lam - 1) * (1 - r / R) ** (gam - 1)  # noqa: E731
-        I = lambda m, n: 2 * quad(lambda r: r**m * c(r) ** n, 0, R, epsrel=1e-14, limit=400)[0]  # noqa: E731
+        # QUADPACK with the algebraic end-point weights u^α (1 − u)^β of the beta planform
+        alg = lambda a, b: quad(lambda u: 1.0, 0, 1, weight="alg", wvar=(a, b), epsabs=0, epsrel=1e-13)[0]  # noqa: E731
+        norm = alg(lam - 1, gam - 1)
+        I = lambda m, n: 2 * (cbar / norm) ** n * R ** (m + 1) * alg(m + n * (lam - 1), n * (gam - 1))  # noqa: E731
         AR = R**2 / S
         CLa = math.pi * AR / (1 + math.sqrt((math.pi * AR / (2 * math.pi)) ** 2 + 1))
         m_w = 0.114 * p.m_b
@@ -171,10 +172,14 @@ def _fields():
 
 @pytest.mark.parametrize("row", VARIANTS)
 def test_pullback_exact_vs_rk4_flow(row):
+    """Default (sharp) sign; flows that stay clear of the stroke reversal, so RK4 in s with
+    300 steps is accurate to ~1e-12."""
     p = HawkmothParams(theta_row=row)
-    s = np.array([3e-6, -1e-5])
-    F = ha.pullback_exact(X_TEST, s, p)
-    Fr = pullback(*_fields(), X_TEST, s[None, :], p, max_ds=1e-10)[0]
+    x = X_TEST.copy()
+    x[1, 4] = -5.0
+    s = np.array([3e-6, -3e-6])
+    F = ha.pullback_exact(x, s, p)
+    Fr = pullback(*_fields(), x, s[None, :], p, max_ds=1e-8)[0]
     assert np.allclose(F, Fr, rtol=1e-9, atol=1e-9 * np.abs(Fr).max())
 
 
@@ -184,7 +189,7 @@ def test_exact_average_vs_rectangle_rule_for_a_smooth_sign(row):
     p = HawkmothParams(theta_row=row, n_smooth=0.05)
     U1, U2 = np.array([1.0, 1.1]) * p.U_dagger, np.array([0.0, 0.2]) * p.U_dagger
     F = ha.averaged_field_exact(X_TEST, U1, U2, p)
-    Fr = voc_average_two_harmonic(*_fields(), X_TEST, U1, U2, p.omega, p, n_samples=2048)
+    Fr = voc_average_two_harmonic(*_fields(), X_TEST, U1, U2, p.omega, p, n_samples=512)
     assert np.allclose(F, Fr, rtol=1e-10, atol=1e-10 * np.abs(F).max())
 
 

@@ -714,7 +714,7 @@ def averaged_analysis(p=None, method: str = "exact", gauge: str = "U2=0", U2=Non
     A, B = _linearize(fbar, xt, ut, eps=eps)
     Ad = hm.dZdx(xt, p)
     res = fbar(xt, ut)
-    ev = np.linalg.eigvals(A)
+    ev = np.linalg.eigvals(A).astype(complex)
     ev = ev[np.lexsort((-ev.imag, -ev.real))]
     return AveragedAnalysis(
         method=method, gauge=gauge, success=bool(sol.success), message=str(sol.message), x=xt,

@@ -27,6 +27,7 @@ class SideViewRenderer:
         self.pg = pygame
         self.w, self.h = int(width), int(height)
         self.ppm = self.w / float(metres_across)
+        self.grid_m = float(metres_across) / 12.0
         self.mode = mode
         self.fps = fps
         self.title = title
@@ -49,7 +50,7 @@ class SideViewRenderer:
         pg = self.pg
         s = self.surf
         s.fill(COLORS["background"])
-        step = 0.05 * self.ppm
+        step = self.grid_m * self.ppm
         off_x = (self.w / 2 - centre[0] * self.ppm) % step
         off_z = (self.h / 2 + centre[1] * self.ppm) % step
         for gx in np.arange(off_x, self.w, step):

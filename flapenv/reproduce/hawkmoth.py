@@ -20,7 +20,7 @@ from flapenv.models.hawkmoth import HawkmothParams
 
 from .common import Row
 
-__all__ = ["run", "analyse_variant", "PAPER", "SPEC"]
+__all__ = ["run", "analyse_variant", "sensitivity_markdown", "PAPER", "SPEC"]
 
 #: The paper's numbers (spec §10; paper eqs. 25, 26, 29, 30, 31 and §§4.2–4.5).
 PAPER = dict(
@@ -51,6 +51,11 @@ def _stable_pair(values, discrete=False):
         return None
     key = np.abs(c) if discrete else c.real
     return complex(c[np.argmin(key)])
+
+
+def _modes_str(m):
+    return (f"{m['unstable_oscillatory_pairs']} unst. pair, {m['stable_oscillatory_pairs']} st. pair, "
+            f"{m['stable_real']} st. real, {m['unstable_real']} unst. real, {m['structural']} structural")
 
 
 def _modes_ok(m):
@@ -216,8 +221,8 @@ def _rows(data, objs):
     add(Row("avg eigenvalue, stable pair", P["avg_eigs"]["stable"], _stable_pair(ex.eigenvalues), ""))
     hv = ha.heave_mode(ex.eigenvalues)
     add(Row("avg eigenvalue, heave subsidence", P["avg_eigs"]["heave"], hv, "±10 %", hv is not None and abs(hv / -4.05 - 1) <= 0.10))
-    add(Row("avg mode structure (paper variant)", "1 unst. pair, 1 st. pair, 1 real, 0", str(ex.modes), "", _modes_ok(ex.modes)))
-    add(Row("avg mode structure (consistent)", "1 unst. pair, 1 st. pair, 1 real, 0", str(exc.modes), "", _modes_ok(exc.modes)))
+    add(Row("avg mode structure (paper variant)", "1 unst. pair, 1 st. pair, 1 st. real, eigenvalue 0", _modes_str(ex.modes), "", _modes_ok(ex.modes)))
+    add(Row("avg mode structure (consistent)", "1 unst. pair, 1 st. pair, 1 st. real, eigenvalue 0", _modes_str(exc.modes), "", _modes_ok(exc.modes)))
     add(Row("avg unstable pair (consistent)", P["avg_eigs"]["unstable"], ha.unstable_pair(exc.eigenvalues), ""))
     add(Row("avg A63 (consistent)", P["A63"], exc.A63, "wing inertia/weight in the θ-row (spec §3.6)"))
     # shooting
@@ -238,7 +243,7 @@ def _rows(data, objs):
     add(Row("multiplier, heave (DOP853)", P["multipliers"]["heave"], hm_, "0.87 ± 0.02", hm_ is not None and abs(hm_ - 0.87) <= 0.02))
     hm4 = ha.heave_mode(s["multipliers"], True)
     add(Row("multiplier, heave (RK4 480)", P["multipliers"]["heave"], hm4, "0.87 ± 0.02", hm4 is not None and abs(hm4 - 0.87) <= 0.02))
-    add(Row("structural multiplier |μ − 1|", 0.0, s["structural_error"], "< 1e-6 (paper lists exponent 0)", s["structural_error"] < 1e-6))
+    add(Row("structural multiplier, abs(μ − 1)", 0.0, s["structural_error"], "< 1e-6 (paper lists exponent 0)", s["structural_error"] < 1e-6))
     ex_ref = ref["exponents"]
     add(Row("exponent, unstable pair [1/s]", P["exponents"]["unstable"], complex(ex_ref[np.argmax(np.abs(mu_ref))]), ""))
     add(Row("exponent, heave [1/s]", P["exponents"]["heave"], math.log(hm_) / (1 / 26.3), ""))
@@ -247,9 +252,9 @@ def _rows(data, objs):
     add(Row("gauge: Δμ (DOP853)", 0.0, g["reference_multiplier_difference"], "< 1e-6", g["reference_multiplier_difference"] < 1e-6))
     add(Row("gauge: Δμ (RK4 480, grid-aligned shift)", 0.0, g["rk4_aligned_multiplier_difference"], "< 1e-6", g["rk4_aligned_multiplier_difference"] < 1e-6))
     add(Row("gauge: Δμ (RK4 480, arbitrary shift)", 0.0, g["rk4_multiplier_difference"], "RK4 grid effect, not a gauge effect"))
-    add(Row("Floquet mode structure (paper variant)", "1 unst. pair, 1 st. pair, 1 real, 1", str(ref["modes"]), "", _modes_ok(ref["modes"])))
+    add(Row("Floquet mode structure (paper variant)", "1 unst. pair, 1 st. pair, 1 st. real, multiplier \"0\"", _modes_str(ref["modes"]), "", _modes_ok(ref["modes"])))
     rc = vc["shooting"]["reference"]
-    add(Row("Floquet mode structure (consistent)", "1 unst. pair, 1 st. pair, 1 real, 1", str(rc["modes"]), "", _modes_ok(rc["modes"])))
+    add(Row("Floquet mode structure (consistent)", "1 unst. pair, 1 st. pair, 1 st. real, multiplier \"0\"", _modes_str(rc["modes"]), "", _modes_ok(rc["modes"])))
     add(Row("multiplier, unstable pair (consistent, DOP853)", P["multipliers"]["unstable"], ha.unstable_pair(rc["multipliers"], True), ""))
     add(Row("shooting U_R/U† (consistent, RK4 480)", P["shoot"]["U_R"], vc["shooting"]["U_R_over_U_dagger"], "",
             1.0 <= vc["shooting"]["U_R_over_U_dagger"] <= 1.12 and vc["shooting"]["U_R_over_U_dagger"] > exc.U_R_over_U_dagger))
@@ -269,6 +274,39 @@ def _rows(data, objs):
     add(Row("single body A(3,1) pitch stiffness", 0.0, float(A[2, 0]), "exactly 0", A[2, 0] == 0.0))
     add(Row("single body A(2,2) heave damping", P["single_body"][1, 1], float(A[1, 1]), "paper inconsistent (spec §8.5)"))
     add(Row("single body A(3,3) pitch damping", P["single_body"][2, 2], float(A[2, 2]), ""))
+    return rows
+
+
+def _fmt_c(z, digits=4):
+    if z is None:
+        return "—"
+    z = complex(*z) if isinstance(z, (list, tuple)) else complex(z)
+    return f"{z.real:.{digits}g} ± {abs(z.imag):.{digits}g}i"
+
+
+def sensitivity_markdown(data) -> str:
+    """The [CHOICE] sensitivity table (both variants) as Markdown, from ``run``'s data."""
+    out = ["| θ-row | choice | C_Lα | avg unstable pair λ [1/s] | avg A63 | Floquet unstable μ (DOP853) | |μ| | exponent [1/s] | heave μ | U_R/U† (orbit) |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, rows in data.get("sensitivity", {}).items():
+        for r in rows:
+            mu = r["floq_unstable"]
+            mu = complex(*mu) if isinstance(mu, (list, tuple)) else mu
+            out.append(
+                f"| {name} | {r['choice']} | {r['C_L_alpha']:.3f} | {_fmt_c(r['avg_unstable'])} | {r['A63']:.1f} | "
+                f"{_fmt_c(mu)} | {abs(complex(mu)):.4f} | {_fmt_c(r['floq_exponent'])} | "
+                f"{'—' if r['floq_heave'] is None else format(r['floq_heave'], '.4f')} | {r['U_R']:.4f} |")
+    return "\n".join(out)
+
+
+def _sens_table_rows(data):
+    rows = []
+    for name, tab in data.get("sensitivity", {}).items():
+        for r in tab:
+            mu = r["floq_unstable"]
+            rows.append(Row(f"[CHOICE] {r['choice']} ({name}): avg unstable λ", PAPER["avg_eigs"]["unstable"],
+                            r["avg_unstable"], f"Floquet μ = {_fmt_c(mu)} (|μ| = {abs(complex(mu)):.3f}), "
+                            f"U_R/U† = {r['U_R']:.4f}, A63 = {r['A63']:.1f}"))
     return rows
 
 
@@ -381,7 +419,7 @@ def run(figures_dir=None, progress=True, fast=False):
         t0 = time.perf_counter()
         data["sensitivity"] = {name: _sens_rows(name, step) for name in ("paper", "consistent")}
         timings["sensitivity"] = time.perf_counter() - t0
-    rows = _rows(data, objs)
+    rows = _rows(data, objs) + _sens_table_rows(data)
     if figures_dir is not None:
         data["figures"] = _figures(figures_dir, data, objs)
         step()
