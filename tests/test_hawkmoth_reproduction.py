@@ -328,7 +328,7 @@ def test_sensitivity_rows_structure():
     """The [CHOICE] table: every alternative keeps the qualitative picture; sign_My = +1 flips
     the averaged pitch stiffness (spec §4.4)."""
     p = HawkmothParams()
-    labels = [c[0] for c in ha.CHOICES(p)]
+    labels = [c[0] for c in ha.choice_alternatives(p)]
     assert len(labels) == len(set(labels)) >= 8
     q = dataclasses.replace(p, sign_My=1)
     assert ha.averaged_analysis(q).A63 > 0

@@ -35,7 +35,7 @@ paper's eq. 25 convention). ``A = ∂F̄/∂x``, ``B = ∂F̄/∂(U1, U2)`` by c
 
 Shooting (spec §9): :func:`hover_orbit` (RK4 single/multiple shooting, U1 free, U2 fixed — the
 gauge), :func:`hover_orbit_reference` (adaptive DOP853 + variational equations, Newton),
-:func:`hover_trim_cycle` (the environments' trim cycle, 480 RK4 steps per period, U2 = 0).
+:func:`hover_trim_cycle` (the environments' trim cycle on their RK4 grid, U2 = 0).
 
 Single body (spec §8.5): :func:`single_body_jacobian`.
 """
@@ -45,14 +45,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import OptimizeResult
 
 from analysis import FixedCondition, shoot, trim as _trim, linearize as _linearize
-from analysis.averaging import voc_coefficients
 from flapenv.models import hawkmoth as hm
 from flapenv.models.hawkmoth import HawkmothParams
 
@@ -71,11 +69,12 @@ __all__ = [
     "A63_at",
     "hover_orbit",
     "hover_orbit_reference",
+    "orbit_time_shift",
     "hover_trim_cycle",
     "rk4_convergence",
     "single_body_jacobian",
     "high_frequency_params",
-    "CHOICES",
+    "choice_alternatives",
     "sensitivity",
     "SCALE",
 ]
@@ -861,12 +860,17 @@ def hover_orbit_reference(p=None, U2=None, x_guess=None, U1_guess=None, rtol: fl
         y0 = np.concatenate([x0, np.eye(6).ravel(), np.zeros(6)])
         sol = solve_ivp(rhs, (0.0, T), y0, method="DOP853", rtol=rtol, atol=atol)
         yT = sol.y[:, -1]
-        return yT[:6], yT[6:42].reshape(6, 6), yT[42:], sol.nfev
+        return yT[:6], yT[6:42].reshape(6, 6), yT[42:], sol.nfev, sol.success and np.all(np.isfinite(yT))
 
     nfev, status, msg = 0, 1, f"iteration limit ({max_iter})"
+    Phi = np.full((6, 6), np.nan)
     for it in range(max_iter + 1):
-        xT, Phi, dU, nf = flow(x0, U1)
+        xT, Phi_new, dU, nf, ok = flow(x0, U1)
         nfev += nf
+        if not ok:
+            status, msg = 3, "DOP853 integration failed or produced non-finite values"
+            break
+        Phi = Phi_new
         R = xT - x0
         err = float(np.max(np.abs(R / SCALE)))
         if err < tol:
@@ -875,9 +879,16 @@ def hover_orbit_reference(p=None, U2=None, x_guess=None, U1_guess=None, rtol: fl
         if it == max_iter:
             break
         J = np.column_stack([(Phi - np.eye(6))[:, 1:], dU])
-        dz = np.linalg.solve(J, -R)
+        try:
+            dz = np.linalg.solve(J, -R)
+        except np.linalg.LinAlgError:
+            status, msg = 2, "singular Newton matrix"
+            break
         x0[1:] += dz[:5]
         U1 += dz[5]
+    if not np.all(np.isfinite(Phi)):
+        return OptimizeResult(success=False, status=status, message=msg, x0=x0, U1=U1, U2=U2,
+                              U_R_over_U_dagger=math.hypot(U1, U2) / Ud, nit=it, nfev=nfev, rtol=rtol)
     mu = np.linalg.eigvals(Phi)
     mu = mu[np.lexsort((-mu.imag, -np.abs(mu)))]
     expo = (np.log(np.abs(mu)) + 1j * np.angle(mu)) / T
@@ -906,8 +917,11 @@ def hover_trim_cycle(p=None, n_steps: int = 480):
 
     Gauge **U2 = 0**: the torque is the pure cosine τ = U1 cos ωt (U1 = U_R), so the env's trim
     input is ``{"U1": U_R, "U2": 0.0}`` [N m]. The orbit is solved by single shooting on the
-    RK4 grid of ``n_steps`` = 480 steps per period, the grid the environments integrate on, so a
-    flier started on the cycle with zero action stays on it to the shooting residual (~1e-10).
+    RK4 grid of ``n_steps`` steps per period (default 480; pass the grid the environment steps
+    on, ``flapenv.trim.GRID_STEPS["hawkmoth"]``), so a flier started on the cycle with zero action
+    stays on it to the shooting residual (~1e-10). The multipliers are those of the discrete RK4
+    map on that grid (what the environment experiences); they differ from the adaptive
+    reference by ~1e-3 (docs/hawkmoth.md, "RK4 convergence").
     """
     from flapenv.trim import TrimCycle
 
@@ -947,7 +961,7 @@ def single_body_jacobian(p=None, phi_mean: float = 0.0, n_samples: int = 4096):
 # =============================================================================================
 
 
-def CHOICES(p=None):
+def choice_alternatives(p=None):
     """Alternatives to each [CHOICE] of the spec: list of (label, {field: value})."""
     p = _p(p)
     return [
@@ -965,7 +979,7 @@ def CHOICES(p=None):
 
 def sensitivity(p=None, progress=None, base_orbit=None, n_steps: int = 240, rtol: float = 1e-9):
     """Unstable pair (exact averaged eigenvalue, Floquet multiplier and exponent) for each
-    [CHOICE] alternative (:func:`CHOICES`), θ-row variant of ``p``.
+    [CHOICE] alternative (:func:`choice_alternatives`), θ-row variant of ``p``.
 
     Floquet data come from the adaptive DOP853 Newton (:func:`hover_orbit_reference`, ``rtol``),
     started from a coarse RK4 orbit (``n_steps`` per period, U2 = 0 gauge, continued from the
@@ -976,7 +990,7 @@ def sensitivity(p=None, progress=None, base_orbit=None, n_steps: int = 240, rtol
     p = _p(p)
     base = base_orbit if base_orbit is not None else hover_orbit(p, U2=0.0, n_steps=n_steps, tol=1e-7)
     rows = []
-    items = CHOICES(p)
+    items = choice_alternatives(p)
     it = progress(items) if progress is not None else items
     for label, change in it:
         q = dataclasses.replace(p, **change)
