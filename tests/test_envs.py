@@ -16,11 +16,10 @@ import flapenv
 
 ENV_IDS = [i for i in (flapenv.HAWKMOTH_ID, getattr(flapenv, "BIRD_ID", None)) if i in gym.registry]
 
-# Warnings we accept from the checkers, and why.
-WHITELIST = (
-    # our observation bounds are finite but not "symmetric around 0 with |bound| <= 1": SB3 warns
-    "We recommend you to use a symmetric and normalized Box action space",
-)
+# Warnings we accept from the checkers, and why: none is needed today (both checkers are silent);
+# add the message fragment and the reason here if a checker starts warning about a deliberate
+# choice.
+WHITELIST = ()
 
 
 @pytest.fixture(params=ENV_IDS)
@@ -176,6 +175,7 @@ def test_many_random_steps_stay_finite(env_id):
         (dict(render_mode="ascii"), "render_mode"),
     ],
 )
+@pytest.mark.filterwarnings("ignore:.*render_mode.*:UserWarning")  # gym.make warns before we raise
 def test_bad_arguments(env_id, kw, match):
     with pytest.raises((ValueError, TypeError), match=match):
         gym.make(env_id, **kw)
