@@ -141,9 +141,12 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m flapenv.trim",
                                  description="Show or regenerate the shipped trim cycles.")
     ap.add_argument("--regenerate", action="store_true", help="re-solve and overwrite flapenv/data/*_trim.npz")
-    ap.add_argument("names", nargs="*", default=["hawkmoth", "bird"], choices=["hawkmoth", "bird"])
+    ap.add_argument("names", nargs="*", metavar="name", help="hawkmoth and/or bird (default: both)")
     args = ap.parse_args(argv)
-    for name in args.names:
+    bad = [n for n in args.names if n not in GRID_STEPS]
+    if bad:
+        ap.error(f"unknown model(s) {bad}; choose from {sorted(GRID_STEPS)}")
+    for name in args.names or list(GRID_STEPS):
         tc = solve_trim(name) if args.regenerate else load_trim(name)
         if args.regenerate:
             print(f"wrote {tc.save(DATA_DIR / f'{name}_trim.npz')}")
