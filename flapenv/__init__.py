@@ -22,6 +22,8 @@ def _register():
             entry_point="flapenv.envs.hawkmoth:HawkmothHoverEnv",
             vector_entry_point="flapenv.envs.hawkmoth:HawkmothHoverVectorEnv",
             max_episode_steps=160,  # 40 wingbeats at 4 decisions per wingbeat
+            # return of a stabilising policy: Floquet-LQR and the default PPO run score ≈ 159/160
+            reward_threshold=150.0,
         )
     if BIRD_ID not in registry:
         register(
@@ -29,6 +31,7 @@ def _register():
             entry_point="flapenv.envs.bird:BirdFlightEnv",
             vector_entry_point="flapenv.envs.bird:BirdFlightVectorEnv",
             max_episode_steps=80,  # 40 wingbeats (10 s) at 2 decisions per wingbeat
+            reward_threshold=75.0,  # Floquet-LQR and PPO score ≈ 79/80
         )
 
 

@@ -113,3 +113,33 @@ def test_variational_overhead_moderate_field():
     inside = f.seconds + fj.seconds
     print(f"\nvariational RK4 (Lorenz-96 n=40, 4 segments): total {total*1e3:.1f} ms, in f/dfdx {inside*1e3:.1f} ms, "
           f"overhead {(total - inside) / inside:.1%}")
+
+
+def test_shooting_overhead_on_the_project_models():
+    """The same ratio on the two real vector fields (hover orbit, bird reference cycle)."""
+    from flapenv.analyses.bird import PAPER_GUESS
+    from flapenv.models import hawkmoth as hm
+    from flapenv.models.bird import BirdModel
+
+    p = hm.HawkmothParams()
+    Ud = p.U_dagger
+    fh = Timed(lambda t, x, U: hm.f(t, x, p, U=U))
+    from analysis import FixedCondition
+
+    t = time.perf_counter()
+    r = shoot(fh, p.period, np.array([0, -0.8288, 0, 0, 13.28, 0.0]), n_segments=1, n_steps=480, jac="fd",
+              theta0=[1.07 * Ud], make_p=lambda th: (th[..., 0], 0.0), batched_theta=True,
+              conditions=[FixedCondition(0, 0.0)], scale=[1e-2, 1, 1, 0.1, 100, 10], theta_scale=[Ud], tol=1e-9)
+    total = time.perf_counter() - t
+    assert r.success
+    print(f"\nhawkmoth hover shooting: total {total:.2f} s, in f {fh.seconds:.2f} s, machinery overhead "
+          f"{(total - fh.seconds) / fh.seconds:.1%}")
+    bird = BirdModel()
+    fb, jb = Timed(bird.f), Timed(bird.dfdx)
+    t = time.perf_counter()
+    r = shoot(fb, 0.25, PAPER_GUESS, n_segments=4, n_steps=150, dfdx=jb, tol=1e-5, lam0=1.0)
+    total = time.perf_counter() - t
+    assert r.success
+    inside = fb.seconds + jb.seconds
+    print(f"bird reference shooting: total {total:.2f} s, in f/dfdx {inside:.2f} s, machinery overhead "
+          f"{(total - inside) / inside:.1%}")
