@@ -53,6 +53,11 @@ def parse_args(argv=None):
         v = getattr(args, name)
         if v is not None and v < 1:
             ap.error(f"--{name.replace('_', '-')} must be >= 1")
+    if args.tensorboard:
+        try:
+            import tensorboard  # noqa: F401
+        except ImportError:
+            ap.error("--tensorboard needs the tensorboard package: pip install tensorboard")
     if args.out is None:
         alias = next((k for k, v in ALIASES.items() if v == args.env_id), args.env_id.replace("/", "_"))
         args.out = Path("runs") / alias

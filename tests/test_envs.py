@@ -185,3 +185,61 @@ def test_reset_options_validated(env_id):
     env = gym.make(env_id)
     with pytest.raises(ValueError, match="phase"):
         env.reset(seed=0, options={"phase": 1.5})
+
+
+def test_record_video_wrapper(env_id, tmp_path):
+    pytest.importorskip("moviepy")
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(gym.make(env_id, render_mode="rgb_array"), str(tmp_path / "videos"), episode_trigger=lambda k: True,
+                      disable_logger=True)
+    env.reset(seed=0)
+    for _ in range(6):
+        env.step(np.zeros(env.action_space.shape, np.float32))
+    env.close()
+    assert list((tmp_path / "videos").glob("*.mp4"))
+
+
+def test_gust_perturbs_and_turbulence_is_seeded(env_id):
+    gust = {"amplitude": 0.5 if "Hawkmoth" in env_id else 2.0, "duration": 0.1, "start": 0.0}
+    runs = {}
+    for name, kw in (("calm", {}), ("gust", {"gust": gust}), ("turb", {"turbulence": True}), ("turb2", {"turbulence": True})):
+        env = gym.make(env_id, **kw)
+        _, info = env.reset(seed=5, options={"perturbation": 0.0})
+        for _ in range(4):
+            _, _, term, _, info = env.step(np.zeros(env.action_space.shape, np.float32))
+        runs[name] = info["deviation"]
+    scale = gym.make(env_id).unwrapped.core.scale
+    assert np.max(np.abs(runs["calm"]) / scale) < 1e-5
+    assert np.max(np.abs(runs["gust"]) / scale) > 1e-3  # the gust pushes the flier off the cycle
+    assert np.max(np.abs(runs["turb"]) / scale) > 1e-4
+    np.testing.assert_array_equal(runs["turb"], runs["turb2"])  # same seed, same turbulence
+
+
+def test_parameter_randomisation_changes_dynamics_reproducibly(env_id):
+    names = gym.make(env_id).unwrapped.task.randomizable
+    spec = {n: (0.005 if n == "root_offset" else 0.2) for n in names}
+    devs = []
+    for _ in range(2):
+        env = gym.make(env_id, randomize=spec)
+        _, info = env.reset(seed=9, options={"perturbation": 0.0})
+        for _ in range(4):
+            _, _, _, _, info = env.step(np.zeros(env.action_space.shape, np.float32))
+        devs.append(info["deviation"])
+    np.testing.assert_array_equal(devs[0], devs[1])
+    assert np.max(np.abs(devs[0]) / env.unwrapped.core.scale) > 1e-4  # off-nominal flier leaves the cycle
+
+
+def test_vector_reset_mask_resets_only_masked_members(env_id):
+    v = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
+    obs0, _ = v.reset(seed=0)
+    for _ in range(2):
+        obs1, *_ = v.step(np.zeros((3,) + v.single_action_space.shape))
+    obs2, _ = v.reset(options={"reset_mask": np.array([True, False, False])})
+    np.testing.assert_array_equal(obs2[1:], obs1[1:])
+    assert not np.array_equal(obs2[0], obs1[0])
+
+
+def test_hawkmoth_rejects_horizontal_gust():
+    with pytest.raises(ValueError, match="vertical"):
+        gym.make(flapenv.HAWKMOTH_ID, gust={"direction": "horizontal"})
