@@ -52,17 +52,10 @@ class HawkmothTask(FlierTask):
         self.action_scale = np.array([af * Ud, af * Ud])
 
     def rhs(self, t, x, u, wind=None, mods=None):
-        kw = {}
-        if wind is not None:
-            kw["w_gust"] = wind[..., 1]
-        if mods:
-            kw["mass_scale"] = mods.get("mass")
-            kw["inertia_scale"] = mods.get("inertia")
-        if hasattr(hm, "f_env"):
-            return hm.f_env(t, x, self.params, u[..., 0], u[..., 1], **kw)
-        if kw.get("w_gust") is not None or mods:
-            raise NotImplementedError("gusts and randomisation need flapenv.models.hawkmoth.f_env")
-        return hm.f(t, x, self.params, U=(u[..., 0], u[..., 1]))
+        mods = mods or {}
+        return hm.f_env(t, x, self.params, u[..., 0], u[..., 1],
+                        w_gust=None if wind is None else wind[..., 1],
+                        mass_scale=mods.get("mass"), inertia_scale=mods.get("inertia"))
 
     def advance(self, t, x, u, h, n_steps, wind=None, mods=None):
         t = np.asarray(t, float)
