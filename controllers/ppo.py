@@ -36,7 +36,7 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     net_arch: tuple = (64, 64)
     log_std_init: float = -1.5  # exploration noise std 0.22 (≈ 1 % of U†): noise is itself a disturbance
-    total_timesteps: int = 300_000  # 100 % success from ≈ 200k on (README); ≈ 10 min on 2 cores
+    total_timesteps: int = 300_000  # 100 % success from ≈ 200k on; 3 min on 2 idle cores
     env_kwargs: dict = field(default_factory=dict)
 
     def ppo_kwargs(self):
