@@ -32,10 +32,22 @@ from dataclasses import dataclass, field
 from typing import Callable, Mapping, Optional
 
 import numpy as np
-import sympy as sp
 from scipy.optimize import OptimizeResult, least_squares
 
 from analysis.integrate import check_state, check_steps
+
+
+class _LazySympy:
+    """sympy, imported on first use: only the symbolic routines need it, and importing it costs
+    ~0.3 s for every ``import analysis`` (and so every environment)."""
+
+    def __getattr__(self, name):
+        import sympy
+
+        return getattr(sympy, name)
+
+
+sp = _LazySympy()
 
 __all__ = [
     "direct_average",
