@@ -36,7 +36,7 @@ def evaluate_policy(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=None, 
     steps = int(max_episode_steps or spec.max_episode_steps)
     venv = gym.make_vec(env_id, num_envs=n_episodes, vectorization_mode="vector_entry_point",
                         max_episode_steps=steps + 1, **env_kwargs)
-    core = venv.unwrapped.core if hasattr(venv, "unwrapped") else venv.core
+    core = venv.unwrapped.core
     obs, _ = venv.reset(seed=seed)
     alive = np.ones(n_episodes, bool)
     t_in = np.zeros(n_episodes)

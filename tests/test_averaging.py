@@ -263,6 +263,7 @@ def test_kapitsa_floquet_converges_to_averaged_exponents():
         lam_fl = np.sort_complex(np.log(np.linalg.eigvals(fl.stm).astype(complex)) / T)
         errs.append(np.max(np.abs(lam_fl - lam_avg)))
     errs = np.array(errs)
+    print("\nKapitsa: max exponent error at omega = 50, 100, 200, 400:", np.array2string(errs, formatter={"float_kind": "{:.2e}".format}))
     assert np.all(np.diff(errs) < 0)
     ratios = errs[:-1] / errs[1:]
     # averaging error of the exponents is O(ω⁻²) at fixed a²ω²: ratio ≈ 4 per doubling

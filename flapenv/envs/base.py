@@ -16,33 +16,32 @@ from .disturbances import DiscreteGust, Turbulence
 __all__ = ["FlierEnv", "FlierVectorEnv", "make_config"]
 
 
-def make_config(task: FlierTask, *, decisions_per_wingbeat, max_wingbeats, perturbation,
+def make_config(task: FlierTask, *, decisions_per_wingbeat, perturbation,
                 perturbation_direction, gust, turbulence, randomize) -> EnvConfig:
     if isinstance(decisions_per_wingbeat, bool) or not isinstance(decisions_per_wingbeat, (int, np.integer)) or decisions_per_wingbeat < 1:
         raise ValueError(f"decisions_per_wingbeat must be an integer >= 1, got {decisions_per_wingbeat!r}")
-    mw = float(max_wingbeats)
-    if not (np.isfinite(mw) and mw > 0):
-        raise ValueError(f"max_wingbeats must be > 0, got {max_wingbeats}")
     pert = float(perturbation)
     if not (np.isfinite(pert) and pert >= 0):
         raise ValueError(f"perturbation must be a finite number >= 0, got {perturbation}")
     parse_perturbation(perturbation_direction)
-    if gust is True:
-        gust = DiscreteGust()
-    if isinstance(gust, dict):
-        gust = DiscreteGust(**gust)
-    if gust not in (None, False) and not isinstance(gust, DiscreteGust):
-        raise TypeError(f"gust must be None, True, a dict or a DiscreteGust, got {type(gust).__name__}")
-    if turbulence is True:
-        turbulence = Turbulence()
-    if isinstance(turbulence, dict):
-        turbulence = Turbulence(**turbulence)
-    if turbulence not in (None, False) and not isinstance(turbulence, Turbulence):
-        raise TypeError(f"turbulence must be None, True, a dict or a Turbulence, got {type(turbulence).__name__}")
+    gust = _disturbance("gust", gust, DiscreteGust)
+    turbulence = _disturbance("turbulence", turbulence, Turbulence)
     randomize = dict(randomize or {})
     task.draw_mods(np.random.default_rng(0), randomize, 1)  # validates names and ranges
-    return EnvConfig(int(decisions_per_wingbeat), mw, pert, perturbation_direction,
-                     gust or None, turbulence or None, randomize)
+    return EnvConfig(int(decisions_per_wingbeat), pert, perturbation_direction, gust, turbulence, randomize)
+
+
+def _disturbance(name, value, cls):
+    """None/False (off), True (defaults), a dict of keyword arguments, or an instance of ``cls``."""
+    if value is None or value is False:
+        return None
+    if value is True:
+        return cls()
+    if isinstance(value, dict):
+        return cls(**value)
+    if isinstance(value, cls):
+        return value
+    raise TypeError(f"{name} must be None, True, a dict or a {cls.__name__}, got {type(value).__name__}")
 
 
 def _spaces(core: FlierCore):
@@ -57,7 +56,6 @@ class FlierEnv(gym.Env):
     """Base of the scalar flier environments (see the subclasses for the manuals)."""
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
-    task_cls = None  # set by subclasses
     render_scale = 0.3  # metres across the frame
 
     def __init__(self, task: FlierTask, cfg: EnvConfig, render_mode: Optional[str] = None):

@@ -149,14 +149,15 @@ _COMMON_DOC = """
 
     ## Episode end
     *Terminated* when ``|δx| > (5 m/s, 5 m/s, 5 rad/s, 0.5 rad)`` or the integration becomes
-    non-finite. *Truncated* after ``max_episode_steps`` (registered: 40 wingbeats = 10 s).
+    non-finite. *Truncated* after ``max_episode_steps`` (registered: 80 decisions = 40 wingbeats = 10 s at
+    the default 2 decisions per wingbeat; pass ``max_episode_steps`` to ``gym.make`` to change it).
 
     ## Info
     ``phase``, ``wingbeat``, ``deviation``, ``floquet_coordinates``, ``integration_ok`` (as in
     the hawkmoth env).
 
     ## Arguments
-    ``decisions_per_wingbeat=2`` (must divide 160), ``max_wingbeats=40``, ``perturbation=0.5``,
+    ``decisions_per_wingbeat=2`` (must divide 160), ``perturbation=0.5``,
     ``perturbation_direction="random"``, ``gust=None`` (vertical or horizontal 1 − cos gust),
     ``turbulence=None`` (both components), ``randomize={}`` (``{"mass": 0.1, "inertia": 0.1,
     "root_offset": 0.005}``: relative ranges for mass and pitch inertia, metres for the shoulder
@@ -168,10 +169,10 @@ _COMMON_DOC = """
 """
 
 
-def _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat, max_wingbeats,
+def _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
                      perturbation, perturbation_direction, gust, turbulence, randomize):
     task = BirdTask(params, trim, amplitude_range_deg, root_range_m)
-    cfg = make_config(task, decisions_per_wingbeat=decisions_per_wingbeat, max_wingbeats=max_wingbeats,
+    cfg = make_config(task, decisions_per_wingbeat=decisions_per_wingbeat,
                       perturbation=perturbation, perturbation_direction=perturbation_direction,
                       gust=gust, turbulence=turbulence, randomize=randomize)
     return task, cfg
@@ -181,11 +182,11 @@ class BirdFlightEnv(FlierEnv):
     __doc__ = "Flapping bird in level flight around its Floquet-verified limit cycle.\n" + _COMMON_DOC
     render_scale = 1.4
 
-    def __init__(self, render_mode=None, *, decisions_per_wingbeat=2, max_wingbeats=40, perturbation=0.5,
+    def __init__(self, render_mode=None, *, decisions_per_wingbeat=2, perturbation=0.5,
                  perturbation_direction="random", gust=None, turbulence=None, randomize=None,
                  amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None):
         task, cfg = _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
-                                     max_wingbeats, perturbation, perturbation_direction, gust, turbulence, randomize)
+                                     perturbation, perturbation_direction, gust, turbulence, randomize)
         super().__init__(task, cfg, render_mode)
 
 
@@ -193,8 +194,8 @@ class BirdFlightVectorEnv(FlierVectorEnv):
     __doc__ = "Native vector version of :class:`BirdFlightEnv` (same arguments plus ``num_envs``).\n" + FlierVectorEnv.__doc__
 
     def __init__(self, num_envs=1, max_episode_steps=None, render_mode=None, *, decisions_per_wingbeat=2,
-                 max_wingbeats=40, perturbation=0.5, perturbation_direction="random", gust=None, turbulence=None,
+                 perturbation=0.5, perturbation_direction="random", gust=None, turbulence=None,
                  randomize=None, amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None):
         task, cfg = _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
-                                     max_wingbeats, perturbation, perturbation_direction, gust, turbulence, randomize)
+                                     perturbation, perturbation_direction, gust, turbulence, randomize)
         super().__init__(task, cfg, num_envs, max_episode_steps, render_mode)

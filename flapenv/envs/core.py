@@ -73,7 +73,6 @@ class EnvConfig:
     """Episode settings common to both environments (validated)."""
 
     decisions_per_wingbeat: int
-    max_wingbeats: float
     perturbation: float
     perturbation_direction: str
     gust: Optional[DiscreteGust]
@@ -120,13 +119,10 @@ class FlierCore:
         self.P = P
         self.P_inv = np.linalg.inv(P)
         self.unstable = np.abs(tr.multipliers) > 1.0
-        n_s = task.n_state
         self.scale = np.asarray(task.state_scale, float)
         self.env_bound = np.asarray(task.envelope, float)
         self.obs_bound = self.env_bound / self.scale
-        self.obs_dim = n_s + 2 + task.n_action
         self.weights = np.asarray(task.reward_weights, float)
-        self.max_steps = int(round(cfg.max_wingbeats * D))
         # state
         self.k = np.zeros(self.n, dtype=np.int64)  # grid index within the wingbeat
         self.beat = np.zeros(self.n, dtype=np.int64)

@@ -138,7 +138,8 @@ _COMMON_DOC = """
     ## Episode end
     *Terminated* when any deviation leaves the envelope ``|δx| > (0.05 m, 0.6 rad, 0.6 rad,
     1 m/s, 80 rad/s, 25 rad/s)`` or the integration becomes non-finite (the observation is then
-    the last finite one). *Truncated* after ``max_episode_steps`` (registered: 40 wingbeats).
+    the last finite one). *Truncated* after ``max_episode_steps`` (registered: 160 decisions = 40 wingbeats at the default 4 per wingbeat; pass
+    ``max_episode_steps`` to ``gym.make`` to change it).
 
     ## Info
     ``phase`` (in [0, 1)), ``wingbeat``, ``deviation`` (δx, physical units),
@@ -146,7 +147,7 @@ _COMMON_DOC = """
     basis: for the linearised flow ``cᵢ`` grows as ``μᵢ`` per wingbeat), ``integration_ok``.
 
     ## Arguments
-    ``decisions_per_wingbeat=4`` (must divide 120), ``max_wingbeats=40``, ``perturbation=0.5``,
+    ``decisions_per_wingbeat=4`` (must divide 120), ``perturbation=0.5``,
     ``perturbation_direction="random"`` (or ``"unstable"``, ``"stable"``, an array),
     ``gust=None`` (``True``, a dict or a :class:`~flapenv.envs.disturbances.DiscreteGust`;
     vertical gusts only — the model restrains forward motion), ``turbulence=None`` (vertical
@@ -159,10 +160,10 @@ _COMMON_DOC = """
 """
 
 
-def _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, max_wingbeats, perturbation,
+def _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, perturbation,
                      perturbation_direction, gust, turbulence, randomize):
     task = HawkmothTask(params, trim, action_fraction)
-    cfg = make_config(task, decisions_per_wingbeat=decisions_per_wingbeat, max_wingbeats=max_wingbeats,
+    cfg = make_config(task, decisions_per_wingbeat=decisions_per_wingbeat,
                       perturbation=perturbation, perturbation_direction=perturbation_direction,
                       gust=gust, turbulence=turbulence, randomize=randomize)
     if cfg.gust is not None and cfg.gust.direction != "vertical":
@@ -174,10 +175,10 @@ class HawkmothHoverEnv(FlierEnv):
     __doc__ = "Hovering hawkmoth around its Floquet-verified hover cycle.\n" + _COMMON_DOC
     render_scale = 0.16
 
-    def __init__(self, render_mode=None, *, decisions_per_wingbeat=4, max_wingbeats=40, perturbation=0.5,
+    def __init__(self, render_mode=None, *, decisions_per_wingbeat=4, perturbation=0.5,
                  perturbation_direction="random", gust=None, turbulence=None, randomize=None,
                  action_fraction=0.05, params=None, trim=None):
-        task, cfg = _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, max_wingbeats,
+        task, cfg = _task_and_config(params, trim, action_fraction, decisions_per_wingbeat,
                                      perturbation, perturbation_direction, gust, turbulence, randomize)
         super().__init__(task, cfg, render_mode)
 
@@ -186,8 +187,8 @@ class HawkmothHoverVectorEnv(FlierVectorEnv):
     __doc__ = "Native vector version of :class:`HawkmothHoverEnv` (same arguments plus ``num_envs``).\n" + FlierVectorEnv.__doc__
 
     def __init__(self, num_envs=1, max_episode_steps=None, render_mode=None, *, decisions_per_wingbeat=4,
-                 max_wingbeats=40, perturbation=0.5, perturbation_direction="random", gust=None, turbulence=None,
+                 perturbation=0.5, perturbation_direction="random", gust=None, turbulence=None,
                  randomize=None, action_fraction=0.05, params=None, trim=None):
-        task, cfg = _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, max_wingbeats,
+        task, cfg = _task_and_config(params, trim, action_fraction, decisions_per_wingbeat,
                                      perturbation, perturbation_direction, gust, turbulence, randomize)
         super().__init__(task, cfg, num_envs, max_episode_steps, render_mode)
