@@ -5,7 +5,7 @@
   (:func:`flapenv.analyses.hawkmoth.averaged_analysis`, gauge ``U2 = 0``, the env's gauge).
 * Bird: the **phase average** ``f̄(x, u) = (1/T) ∫ f(t, x, u) dt`` of the full vector field at a
   constant state (direct averaging: the bird's forcing is kinematic, not an additive input),
-  inputs ``(A_sx [deg], r_sh_z [m])``, trimmed with the env's trim inputs.
+  inputs ``(A_sx [rad], r_sh_z [m])``, trimmed with the env's trim inputs.
 
 Neutral modes. The hawkmoth's heave position ``z`` is ignorable (a zero eigenvalue, the
 structural Floquet multiplier 1). It is stabilisable — controllable, in fact — because ``z``

@@ -10,7 +10,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .core import EnvConfig, FlierCore, FlierTask, parse_perturbation
+from .core import EnvConfig, FlierCore, FlierTask, parse_perturbation, parse_size
 from .disturbances import DiscreteGust, Turbulence
 
 __all__ = ["FlierEnv", "FlierVectorEnv", "make_config"]
@@ -18,17 +18,18 @@ __all__ = ["FlierEnv", "FlierVectorEnv", "make_config"]
 
 def make_config(task: FlierTask, *, decisions_per_wingbeat, perturbation,
                 perturbation_direction, gust, turbulence, randomize) -> EnvConfig:
-    if isinstance(decisions_per_wingbeat, bool) or not isinstance(decisions_per_wingbeat, (int, np.integer)) or decisions_per_wingbeat < 1:
+    if isinstance(decisions_per_wingbeat, bool) or not isinstance(decisions_per_wingbeat, (int, np.integer)) \
+            or decisions_per_wingbeat < 1:
         raise ValueError(f"decisions_per_wingbeat must be an integer >= 1, got {decisions_per_wingbeat!r}")
-    pert = float(perturbation)
-    if not (np.isfinite(pert) and pert >= 0):
-        raise ValueError(f"perturbation must be a finite number >= 0, got {perturbation}")
-    parse_perturbation(perturbation_direction)
+    pert = parse_size("perturbation", perturbation)
+    direction = parse_perturbation(perturbation_direction, task.n_state)
     gust = _disturbance("gust", gust, DiscreteGust)
     turbulence = _disturbance("turbulence", turbulence, Turbulence)
-    randomize = dict(randomize or {})
-    task.draw_mods(np.random.default_rng(0), randomize, 1)  # validates names and ranges
-    return EnvConfig(int(decisions_per_wingbeat), pert, perturbation_direction, gust, turbulence, randomize)
+    if gust is not None and (1 if gust.direction == "vertical" else 0) not in task.wind_components:
+        raise ValueError(f"the {task.name} model does not feel {gust.direction} wind: allowed gust directions are "
+                         + ", ".join(("horizontal", "vertical")[c] for c in task.wind_components))
+    randomize = task.check_randomize(randomize)
+    return EnvConfig(int(decisions_per_wingbeat), pert, direction, gust, turbulence, randomize)
 
 
 def _disturbance(name, value, cls):
@@ -38,10 +39,41 @@ def _disturbance(name, value, cls):
     if value is True:
         return cls()
     if isinstance(value, dict):
-        return cls(**value)
+        try:
+            return cls(**value)
+        except TypeError as e:  # unknown keyword
+            raise TypeError(f"{name}: {e}") from None
     if isinstance(value, cls):
         return value
     raise TypeError(f"{name} must be None, True, a dict or a {cls.__name__}, got {type(value).__name__}")
+
+
+def _check_seed(seed):
+    if seed is None:
+        return
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be None or an integer >= 0, got {type(seed).__name__}")
+    if seed < 0:
+        raise ValueError(f"seed must be None or an integer >= 0, got {seed}")
+
+
+def check_action(task: FlierTask, action, shape) -> np.ndarray:
+    """The action as float64 of ``shape``; non-finite actions are rejected before anything is
+    integrated (ValueError naming the members), so no NaN ever reaches the physics."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"action must be numeric with shape {shape}, got {type(action).__name__}") from None
+    if a.shape != shape:
+        if a.size == int(np.prod(shape)) and len(shape) == 1:
+            a = a.reshape(shape)
+        else:
+            raise ValueError(f"action must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = np.flatnonzero(~np.all(np.isfinite(a.reshape(-1, task.n_action)), axis=1))
+        raise ValueError(f"action must be finite (NaN/inf rejected before integration); non-finite in member(s) "
+                         f"{bad.tolist()}")
+    return a
 
 
 def _spaces(core: FlierCore):
@@ -67,21 +99,21 @@ class FlierEnv(gym.Env):
         self.render_mode = render_mode
         self._renderer = None
         self._u = task.u_trim.copy()
+        self._shape = (task.n_action,)
+        self._zero = np.zeros(1, dtype=np.intp)
 
     def reset(self, *, seed=None, options=None):
+        _check_seed(seed)
         super().reset(seed=seed)
-        self.core.reset_members(np.array([0]), [self.np_random], options)
+        self.core.reset_members(self._zero, [self.np_random], options)
         self._u = self.task.u_trim.copy()
-        dev = self.core.deviation()
-        obs = self.core.observe(dev)[0]
+        obs, dev = self.core.observe()
         if self.render_mode == "human":
             self.render()
-        return obs, self._info(dev)
+        return obs[0], self._info(dev)
 
     def step(self, action):
-        a = np.asarray(action, dtype=np.float64).reshape(1, -1)
-        if a.shape[1] != self.task.n_action:
-            raise ValueError(f"action must have shape ({self.task.n_action},), got {np.shape(action)}")
+        a = check_action(self.task, action, self._shape)[None]
         noise = self.np_random.normal(size=(1, 2)) if self.cfg.turbulence is not None else None
         obs, rew, term, dev, ok = self.core.step(a, noise)
         self._u = self.task.u_trim + np.clip(a[0], -1, 1) * self.task.action_scale
@@ -89,11 +121,14 @@ class FlierEnv(gym.Env):
         info["integration_ok"] = bool(ok[0])
         if self.render_mode == "human":
             self.render()
-        return obs[0], float(rew[0]), bool(term[0]), False, info
+        return obs[0].copy(), float(rew[0]), bool(term[0]), False, info
 
     def _info(self, dev):
-        d = self.core.info_arrays(dev)
-        return {k: (v[0].item() if np.ndim(v[0]) == 0 else v[0]) for k, v in d.items()}
+        c = self.core
+        k = int(c.k[0])
+        d = dev[0].copy()
+        return {"phase": k / c.nodes, "wingbeat": int(c.beat[0]), "deviation": d,
+                "floquet_coordinates": c.P_inv[k] @ d}
 
     def render(self):
         if self.render_mode is None:
@@ -121,68 +156,102 @@ class FlierEnv(gym.Env):
 
 
 class FlierVectorEnv(VectorEnv):
-    """Native vector environment: ``num_envs`` fliers stepped in one batched numpy call.
+    """Native vector environment: ``num_envs`` fliers stepped in one compiled call.
 
     Autoreset mode ``SAME_STEP``: a member that terminates or truncates is reset inside the same
     ``step``; the returned observation is the new episode's first one and
     ``infos["final_obs"]`` / ``infos["final_info"]`` (masked by ``infos["_final_obs"]``) hold the
     last observation and info of the finished episode. ``reset(options={"reset_mask": mask})``
-    resets only the masked members. Member ``i`` is seeded with ``seed + i``, so a
-    ``num_envs = 1`` vector environment reproduces the scalar one step for step.
+    resets only the masked members (``mask``: boolean array of shape ``(num_envs,)``). Member
+    ``i`` is seeded with ``seed + i`` (or ``seed[i]`` for a list), so a ``num_envs = 1`` vector
+    environment reproduces the scalar one step for step. ``step`` before the first ``reset`` or
+    after ``close`` raises a RuntimeError.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 30, "autoreset_mode": AutoresetMode.SAME_STEP}
+    metadata = {"render_modes": [], "render_fps": 30, "autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, task: FlierTask, cfg: EnvConfig, num_envs: int, max_episode_steps: Optional[int] = None,
                  render_mode: Optional[str] = None):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError("the native vector env does not render (render_mode must be None); render a scalar "
+                             "env of the same id instead")
         self.task, self.cfg = task, cfg
         self.num_envs = int(num_envs)
         self.core = FlierCore(task, cfg, self.num_envs)
         self.single_observation_space, self.single_action_space = _spaces(self.core)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        if max_episode_steps is not None and (int(max_episode_steps) < 1):
-            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
+        if max_episode_steps is not None and (isinstance(max_episode_steps, bool)
+                                              or not isinstance(max_episode_steps, (int, np.integer))
+                                              or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}")
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
-        self.render_mode = render_mode
+        self.render_mode = None
         self._rngs = [np.random.default_rng() for _ in range(self.num_envs)]
         self._episode_steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._shape = (self.num_envs, task.n_action)
+        self._state = "new"  # "new" -> "running" -> "closed"
+
+    def _seeds(self, seed):
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            _check_seed(seed)
+            return [int(seed) + i for i in range(self.num_envs)]
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed must be an int or a list of {self.num_envs} ints (or None), got {len(seeds)}")
+            for s in seeds:
+                _check_seed(s)
+            return seeds
+        raise TypeError(f"seed must be None, an int or a list of {self.num_envs} ints, got {type(seed).__name__}")
 
     def reset(self, *, seed=None, options=None):
+        if self._state == "closed":
+            raise RuntimeError("reset() on a closed environment")
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.dtype != np.bool_ or mask.shape != (self.num_envs,):
+                raise ValueError(f"reset_mask must be a boolean array of shape ({self.num_envs},), got dtype "
+                                 f"{mask.dtype} and shape {mask.shape}")
+            if self._state == "new" and not mask.all():
+                raise RuntimeError("the first reset must reset every member (no reset_mask, or all True)")
+        opt = self.core.parse_options(options)
         if seed is not None:
-            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, (int, np.integer)) else list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds")
             from gymnasium.utils import seeding
 
-            for i, s in enumerate(seeds):
+            for i, s in enumerate(self._seeds(seed)):
                 if mask is None or mask[i]:
                     self._rngs[i] = seeding.np_random(s)[0]
-        idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(np.asarray(mask, bool))
-        self.core.reset_members(idx, [self._rngs[i] for i in idx], options)
+        idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        self.core.reset_members(idx, [self._rngs[i] for i in idx], opt)
         self._episode_steps[idx] = 0
-        dev = self.core.deviation()
-        return self.core.observe(dev), self._masked(self.core.info_arrays(dev))
+        self._state = "running"
+        obs, dev = self.core.observe()
+        return obs, self._masked(self.core.info_arrays(dev))
 
     def _masked(self, info):
         """Gymnasium's vector-info convention: every key ``k`` comes with a boolean mask ``_k``."""
         out = dict(info)
+        ones = np.ones(self.num_envs, dtype=bool)
         for k in info:
-            out["_" + k] = np.ones(self.num_envs, dtype=bool)
+            out["_" + k] = ones
         return out
 
     def step(self, actions):
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, self.task.n_action):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {self.task.n_action}), got {a.shape}")
+        if self._state != "running":
+            raise RuntimeError("step() before reset()" if self._state == "new" else "step() on a closed environment")
+        a = check_action(self.task, actions, self._shape)
         noise = None
         if self.cfg.turbulence is not None:
             noise = np.stack([r.normal(size=2) for r in self._rngs])
         obs, rew, term, dev, ok = self.core.step(a, noise)
+        obs, rew, term = obs.copy(), rew.copy(), term.copy()
         self._episode_steps += 1
         trunc = np.zeros(self.num_envs, dtype=bool)
         if self.max_episode_steps is not None:
@@ -190,7 +259,7 @@ class FlierVectorEnv(VectorEnv):
         infos = self._masked(self.core.info_arrays(dev))
         infos["integration_ok"], infos["_integration_ok"] = ok, np.ones(self.num_envs, bool)
         done = term | trunc
-        if np.any(done):
+        if done.any():
             idx = np.flatnonzero(done)
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in idx:
@@ -202,15 +271,15 @@ class FlierVectorEnv(VectorEnv):
             infos["_final_info"] = done.copy()
             self.core.reset_members(idx, [self._rngs[i] for i in idx], None)
             self._episode_steps[idx] = 0
-            dev2 = self.core.deviation()
-            obs = self.core.observe(dev2)
-            fresh = self.core.info_arrays(dev2)
-            for k, v in fresh.items():  # the new episodes' first infos
-                infos[k] = np.where(done.reshape((-1,) + (1,) * (v.ndim - 1)), v, infos[k])
-        return obs, rew.astype(np.float64), term, trunc, infos
+            o2, dev2 = self.core.observe(idx)
+            obs[idx] = o2
+            for k, v in self.core.info_arrays(dev2, idx).items():  # the new episodes' first infos
+                infos[k] = infos[k].copy()
+                infos[k][idx] = v
+        return obs, rew, term, trunc, infos
 
     def render(self):
         return None
 
     def close_extras(self, **kwargs):
-        pass
+        self._state = "closed"

@@ -7,13 +7,10 @@ from typing import Optional
 
 import numpy as np
 
-from analysis import rk4
-
-from ..models.bird import BirdParams
-from ..models.bird.actuated import ActuatedBird
-from ..trim import TrimCycle, load_trim
+from ..models.bird import BirdFlier, BirdParams
+from ..trim import TrimCycle
 from .base import FlierEnv, FlierVectorEnv, make_config
-from .core import FlierTask
+from .core import FlierTask, Randomizable, resolve_trim
 
 __all__ = ["BirdTask", "BirdFlightEnv", "BirdFlightVectorEnv"]
 
@@ -21,19 +18,25 @@ __all__ = ["BirdTask", "BirdFlightEnv", "BirdFlightVectorEnv"]
 class BirdTask(FlierTask):
     """Level flight of the northern bald ibis model (``flapenv.models.bird``).
 
-    Inputs: the shoulder flapping amplitude ``A_sx`` [deg] and the shoulder's fore–aft position
-    relative to the centre of mass ``r_sh_z`` [m] (negative = ahead of the CG) — the two levers
-    the bird paper identifies: the amplitude sets the climb rate (its sweep 40°…46° spans
-    descending to climbing flight), the shoulder position sets the pitch stability margin (its
-    SM sweep moves the shoulder 3.5…6.5 cm ahead of the CG). Action ranges ±3° (inside the
-    paper's 40°…46° family around level flight at 43.3°) and ±1 cm (±5 % SM, inside the paper's
-    SM study).
+    Inputs: the shoulder flapping amplitude ``A_sx`` [rad in the model, degrees in the docs] and
+    the shoulder's fore–aft position relative to the centre of mass ``r_sh_z`` [m] (negative =
+    ahead of the CG) — the two levers the bird paper identifies: the amplitude sets the climb
+    rate (its sweep 40°…46° spans descending to climbing flight), the shoulder position sets the
+    pitch stability margin (its SM sweep moves the shoulder 3.5…6.5 cm ahead of the CG). Action
+    ranges ±3° (inside the paper's 40°…46° family around level flight at 43.3°) and ±1 cm (±5 %
+    SM, inside the paper's SM study).
     """
 
     name = "BirdFlight"
     state_names = ("u", "w", "q", "theta")
     action_names = ("dA_sx", "dr_sh_z")
-    randomizable = ("mass", "inertia", "root_offset")
+    randomizable = {
+        "mass": Randomizable("mass_scale", 0.5),
+        "inertia": Randomizable("inertia_scale", 0.5),
+        # shoulder position offset [m]: ±2 cm keeps the wing root inside the paper's SM study
+        "root_offset": Randomizable("input:1", 0.02, "metres"),
+    }
+    wind_components = (0, 1)
 
     # u, w [m/s], q [rad/s], θ [rad]
     state_scale = np.array([0.5, 0.5, 0.5, 0.05])
@@ -42,14 +45,18 @@ class BirdTask(FlierTask):
 
     def __init__(self, params: Optional[BirdParams] = None, trim: Optional[TrimCycle] = None,
                  amplitude_range_deg: float = 3.0, root_range_m: float = 0.01):
-        self.params = params or BirdParams()
-        self.trim = trim if trim is not None else load_trim("bird")
+        if params is not None and not isinstance(params, BirdParams):
+            raise TypeError(f"params must be a BirdParams or None, got {type(params).__name__}")
         for name, v, hi in (("amplitude_range_deg", amplitude_range_deg, 10.0), ("root_range_m", root_range_m, 0.03)):
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise TypeError(f"{name} must be a number in (0, {hi}], got {type(v).__name__}")
             if not (np.isfinite(v) and 0 < v <= hi):
                 raise ValueError(f"{name} must be in (0, {hi}], got {v}")
-        self.u_trim = np.array([np.degrees(self.trim.inputs["A_sx"]), self.trim.inputs["r_sh_z"]])
-        self.action_scale = np.array([float(amplitude_range_deg), float(root_range_m)])
-        self.bird = ActuatedBird(self.params)
+        self.flier = BirdFlier(params)
+        self.trim = resolve_trim("bird", self.flier.params, trim)
+        self.flier.set_grid(self.trim.t[0], self.trim.n_nodes)  # shape tables keyed by grid index
+        self.u_trim = np.array([self.trim.inputs["A_sx"], self.trim.inputs["r_sh_z"]], dtype=float)
+        self.action_scale = np.array([np.radians(float(amplitude_range_deg)), float(root_range_m)])
         self._geo_models = {}
 
     def __getstate__(self):
@@ -57,35 +64,16 @@ class BirdTask(FlierTask):
         d["_geo_models"] = {}
         return d
 
-    def rhs(self, t, x, u, wind=None, mods=None):
-        rz = u[..., 1]
-        ms = Is = None
-        if mods:
-            rz = rz + mods.get("root_offset", 0.0)
-            ms = 1.0 + mods["mass"] if "mass" in mods else None
-            Is = 1.0 + mods["inertia"] if "inertia" in mods else None
-        return self.bird.f(t, x, u[..., 0], rz, wind, ms, Is)
-
-    def advance(self, t, x, u, h, n_steps, wind=None, mods=None):
-        t = np.asarray(t, float)
-        return rk4(lambda tt, xx, _: self.rhs(tt, xx, u, wind, mods), t, x, t + n_steps * h, n_steps).x
-
-    def draw_mods(self, rng, spec, n):
-        out = super().draw_mods(rng, spec, n)
-        if "mass" in out and np.any(out["mass"] <= -1) or "inertia" in out and np.any(out["inertia"] <= -1):
-            raise ValueError("randomize: mass and inertia ranges must be < 1 (relative)")
-        return out
-
     def view_centre(self, t, x_ref):
         return np.zeros(2)
 
     def side_view(self, t, x, u):
         from ..models.bird import get_model
 
-        A = round(float(u[0]), 3)
+        A = round(float(np.degrees(u[0])), 3)
         mdl = self._geo_models.get(A)
         if mdl is None:
-            mdl = self._geo_models[A] = get_model(self.params.with_amplitude(A))
+            mdl = self._geo_models[A] = get_model(self.flier.params.with_amplitude(A))
         geo = mdl.geometry(float(t))
         th = x[3]
         c, s = np.cos(th), np.sin(th)

@@ -1,40 +1,70 @@
-"""Machinery shared by the flier environments: the model-facing task interface, the batched
-simulation core (used by both the scalar and the native vector environment, so that they agree
-step for step), observation, reward, termination and rendering.
+"""Machinery shared by the flier environments: the task declarations and the batched simulation
+core (used by both the scalar and the native vector environment, so that they agree step for
+step).
+
+A task *declares* (names, scales, envelope, reward weights, which wind components the model
+feels, which parameters may be randomised and how far); the core *does*: it steps the flier
+model through the one :class:`flapenv.models.protocol.Flier` interface (the compiled RK4
+``advance``), and keeps phase, observation, reward and termination in one compiled call.
 """
 
 from __future__ import annotations
 
-import abc
+import math
 from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+from scipy.special import ndtri
 
+from ..models.protocol import Flier, Mods
 from ..trim import TrimCycle
+from . import _kernels
 from .disturbances import DiscreteGust, Turbulence
 
-__all__ = ["FlierTask", "FlierCore", "EnvConfig", "parse_perturbation"]
+__all__ = ["FlierTask", "FlierCore", "EnvConfig", "Randomizable", "parse_perturbation", "RESET_OPTIONS"]
+
+#: Keys accepted in ``reset(options=...)`` (the vector env also takes ``reset_mask``).
+RESET_OPTIONS = ("perturbation", "perturbation_direction", "phase", "randomize")
 
 
-class FlierTask(abc.ABC):
-    """The model-specific half of an environment.
+@dataclass(frozen=True)
+class Randomizable:
+    """A parameter an episode may randomise: uniform in ``±range`` about nominal.
 
-    Subclasses set the attributes below and implement :meth:`advance` (batched integration of
-    the full time-periodic model with inputs held) and :meth:`side_view` (polylines to draw).
+    Attributes
+    ----------
+    target : str
+        ``"mass_scale"`` / ``"inertia_scale"`` (relative: the scale is ``1 + δ``) or
+        ``"input:<i>"`` (absolute offset added to model input ``i``).
+    max_range : float
+        Largest accepted range (validated at construction).
+    unit : str
+        For messages and docs.
     """
+
+    target: str
+    max_range: float
+    unit: str = "relative"
+
+
+class FlierTask:
+    """The model-specific declarations of an environment (subclasses set the class attributes
+    and ``flier``, ``trim``, ``u_trim``, ``action_scale`` in ``__init__``)."""
 
     name: str
     state_names: tuple
     action_names: tuple
+    flier: Flier
     trim: TrimCycle
-    u_trim: np.ndarray  # (n_u,) physical trim inputs
-    action_scale: np.ndarray  # (n_u,) physical input deviation at action = ±1
+    u_trim: np.ndarray  # (n_u,) trim inputs, model units
+    action_scale: np.ndarray  # (n_u,) input deviation at action = ±1, model units
     state_scale: np.ndarray  # (n,) typical deviation: observation normalisation and reward
     envelope: np.ndarray  # (n,) |deviation| beyond which the episode terminates
     reward_weights: np.ndarray  # (n,)
     effort_weight: float = 0.05
-    randomizable: tuple = ()  # names accepted by ``randomize``
+    randomizable: dict = {}  # name -> Randomizable
+    wind_components: tuple = (0, 1)  # wind components the model feels (0 forward, 1 down)
 
     @property
     def n_state(self) -> int:
@@ -44,27 +74,43 @@ class FlierTask(abc.ABC):
     def n_action(self) -> int:
         return len(self.action_names)
 
-    @abc.abstractmethod
-    def advance(self, t, x, u, h, n_steps, wind=None, mods=None) -> np.ndarray:
-        """Integrate ``n_steps`` RK4 steps of size ``h`` from times ``t`` (N,), states ``x``
-        (N, n), inputs ``u`` (N, n_u) held, wind (N, 2) held or None, per-member parameter
-        modifications ``mods`` (dict of (N,) arrays) or None. Returns the new states."""
+    @property
+    def params(self):
+        return self.flier.params
 
-    @abc.abstractmethod
+    def rhs(self, t, x, u, wind=None, mods=None) -> np.ndarray:
+        """The flier's vector field (``mods``: a :class:`~flapenv.models.protocol.Mods`)."""
+        return self.flier.f(t, x, u, wind=wind, mods=mods)
+
+    def advance(self, t, x, u, h, n_steps, wind=None, mods=None) -> np.ndarray:
+        """``n_steps`` RK4 steps of the full model with inputs held (returns the states; a
+        member that turned non-finite is frozen, see :meth:`Flier.advance`)."""
+        return self.flier.advance(np.asarray(t, float), x, u, h, n_steps, wind=wind, mods=mods).x
+
     def side_view(self, t, x, u) -> list:
         """Polylines ``[(points (k, 2) in metres, x forward / z up), kind]`` of one flier."""
+        raise NotImplementedError
 
-    def draw_mods(self, rng, spec: dict, n: int) -> dict:
-        """Per-member parameter modifications: uniform in ±spec[name] (relative or absolute,
-        as documented by the task)."""
+    def view_centre(self, t, x_ref):
+        return np.zeros(2)
+
+    def check_randomize(self, spec) -> dict:
+        """Validated ``{name: range}`` (names and ranges, with the allowed interval)."""
+        if spec is None:
+            return {}
+        if not isinstance(spec, dict):
+            raise TypeError(f"randomize must be a dict {{name: range}} or None, got {type(spec).__name__}")
         out = {}
         for k, v in spec.items():
-            if k not in self.randomizable:
-                raise ValueError(f"randomize: unknown parameter {k!r}; allowed: {self.randomizable}")
+            r = self.randomizable.get(k)
+            if r is None:
+                raise ValueError(f"randomize: unknown parameter {k!r}; allowed: {tuple(self.randomizable)}")
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise TypeError(f"randomize[{k!r}] must be a number, got {type(v).__name__}")
             v = float(v)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"randomize[{k!r}] must be a finite number >= 0, got {v}")
-            out[k] = rng.uniform(-v, v, size=n)
+            if not (math.isfinite(v) and 0.0 <= v <= r.max_range):
+                raise ValueError(f"randomize[{k!r}] must be in [0, {r.max_range:g}] ({r.unit}), got {v!r}")
+            out[k] = v
         return out
 
 
@@ -74,7 +120,7 @@ class EnvConfig:
 
     decisions_per_wingbeat: int
     perturbation: float
-    perturbation_direction: str
+    perturbation_direction: object
     gust: Optional[DiscreteGust]
     turbulence: Optional[Turbulence]
     randomize: dict
@@ -82,15 +128,51 @@ class EnvConfig:
     DIRECTIONS = ("random", "unstable", "stable")
 
 
-def parse_perturbation(direction):
+def parse_perturbation(direction, n: Optional[int] = None):
     if isinstance(direction, str):
         if direction not in EnvConfig.DIRECTIONS:
             raise ValueError(f"perturbation_direction must be one of {EnvConfig.DIRECTIONS} or an array, got {direction!r}")
         return direction
-    d = np.asarray(direction, dtype=float)
+    try:
+        d = np.asarray(direction, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(f"perturbation_direction must be one of {EnvConfig.DIRECTIONS} or a numeric array, "
+                        f"got {type(direction).__name__}") from None
     if d.ndim != 1 or not np.all(np.isfinite(d)) or not np.any(d):
         raise ValueError("perturbation_direction array must be a finite non-zero 1-D vector")
+    if n is not None and d.shape != (n,):
+        raise ValueError(f"perturbation_direction must have shape ({n},), got {d.shape}")
     return d
+
+
+def parse_size(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a number >= 0, got {type(value).__name__}")
+    v = float(value)
+    if not (math.isfinite(v) and v >= 0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return v
+
+
+def resolve_trim(name: str, params, trim) -> TrimCycle:
+    """The trim cycle an environment flies: ``trim`` if given (it must have been solved for
+    ``params``), else :func:`flapenv.analyses.trim.trim_for` (shipped, cached or solved)."""
+    from ..analyses.trim import mismatch, trim_for
+
+    if trim is None:
+        return trim_for(name, params)
+    if not isinstance(trim, TrimCycle):
+        raise TypeError(f"trim must be a TrimCycle or None, got {type(trim).__name__}")
+    if trim.name != name:
+        raise ValueError(f"trim is a {trim.name!r} cycle, this environment flies the {name}")
+    why = mismatch(name, trim, params, check_grid=False)
+    if why is not None:
+        raise ValueError(f"trim does not fit the environment's parameters: {why}")
+    return trim
+
+
+class ResetOptions(dict):
+    """Validated reset options (what :meth:`FlierCore.parse_options` returns)."""
 
 
 class FlierCore:
@@ -113,32 +195,51 @@ class FlierCore:
         self.nodes = nodes
         self.h = tr.period / nodes
         self.dt = self.m * self.h
-        self.x_ref = tr.x[:-1]  # (nodes, n)
+        self.x_ref = np.ascontiguousarray(tr.x[:-1])  # (nodes, n)
+        self.t_grid = tr.t[0] + self.h * np.arange(nodes)
         self.u_ref = np.asarray(task.u_trim, float)
+        self.a_scale = np.asarray(task.action_scale, float)
         P = tr.floquet_basis()[:-1]
         self.P = P
         self.P_inv = np.linalg.inv(P)
         self.unstable = np.abs(tr.multipliers) > 1.0
+        self.stable = ~self.unstable & (np.abs(tr.multipliers) < 1 - 1e-6)
         self.scale = np.asarray(task.state_scale, float)
         self.env_bound = np.asarray(task.envelope, float)
         self.obs_bound = self.env_bound / self.scale
         self.weights = np.asarray(task.reward_weights, float)
+        self.effort_w = float(task.effort_weight)
+        self.wind_mask = np.zeros(2)
+        self.wind_mask[list(task.wind_components)] = 1.0
+        n_s, n_a = task.n_state, task.n_action
+        self.n_obs = n_s + 2 + n_a
         # state
-        self.k = np.zeros(self.n, dtype=np.int64)  # grid index within the wingbeat
-        self.beat = np.zeros(self.n, dtype=np.int64)
-        self.steps = np.zeros(self.n, dtype=np.int64)
-        self.x = np.tile(self.x_ref[0], (self.n, 1))
-        self.a_prev = np.zeros((self.n, task.n_action))
-        self.t_episode = np.zeros(self.n)
-        self.gust_start = np.zeros(self.n)
-        self.turb = np.zeros((self.n, 2))
-        self.mods = None
+        N = self.n
+        self.k = np.zeros(N, dtype=np.int64)  # grid index within the wingbeat
+        self.beat = np.zeros(N, dtype=np.int64)
+        self.x = np.tile(self.x_ref[0], (N, 1))
+        self.a_prev = np.zeros((N, n_a))
+        self.t_episode = np.zeros(N)
+        self.gust_start = np.zeros(N)
+        self.turb = np.zeros((N, 2))
+        self.mass_scale = np.ones(N)
+        self.inertia_scale = np.ones(N)
+        self.u_offset = np.zeros((N, n_a))
+        self._rand = list(task.randomizable.items())
+        # outputs (reused buffers; the envs hand out copies)
+        self._x_out = np.empty((N, n_s))
+        self._obs = np.empty((N, self.n_obs), np.float32)
+        self._dev = np.empty((N, n_s))
+        self._rew = np.empty(N)
+        self._term = np.empty(N, dtype=bool)
+        self._default_options = self.parse_options(None)
+        _kernels.warm_up()
 
     # -- phase and reference --------------------------------------------------------------------
     def t_abs(self, idx=slice(None)):
         """Model time of each member (the model is T-periodic; the wingbeat count is kept apart
         to keep the argument of the periodic functions small)."""
-        return self.task.trim.t[0] + self.k[idx] * self.h
+        return self.t_grid[self.k[idx]]
 
     def deviation(self, idx=slice(None)):
         return self.x[idx] - self.x_ref[self.k[idx]]
@@ -147,114 +248,146 @@ class FlierCore:
         return np.einsum("bij,bj->bi", self.P_inv[k], dev)
 
     # -- reset ----------------------------------------------------------------------------------
-    def reset_members(self, idx, rngs, options=None):
-        """Reset members ``idx`` (array of indices), each with its own generator."""
-        options = dict(options or {})
-        size = float(options.get("perturbation", self.cfg.perturbation))
-        if not (np.isfinite(size) and size >= 0):
-            raise ValueError(f"perturbation must be a finite number >= 0, got {size}")
-        direction = parse_perturbation(options.get("perturbation_direction", self.cfg.perturbation_direction))
-        phase = options.get("phase", None)
-        randomize = dict(self.cfg.randomize)
-        randomize.update(options.get("randomize", {}) or {})
-        D = self.cfg.decisions_per_wingbeat
-        for i, rng in zip(idx, rngs):
-            if phase is None:
-                j = int(rng.integers(D))
-            else:
-                ph = float(phase)
-                if not (0.0 <= ph < 1.0):
-                    raise ValueError(f"phase must be in [0, 1), got {ph}")
-                j = int(round(ph * D)) % D
-            k = j * self.m
-            d = self._direction(direction, k, rng)
-            nrm = np.linalg.norm(d / self.scale)
-            dev = d * (size / nrm) if nrm > 0 else np.zeros_like(d)
-            self.k[i], self.beat[i], self.steps[i] = k, 0, 0
-            self.x[i] = self.x_ref[k] + dev
-            self.a_prev[i] = 0.0
-            self.t_episode[i] = 0.0
-            if self.cfg.gust is not None:
-                self.gust_start[i] = self.cfg.gust.draw_start(rng)
-            if self.cfg.turbulence is not None:
-                self.turb[i] = self.cfg.turbulence.initial(rng, 1)[0]
-        if randomize:
-            if self.mods is None:
-                self.mods = {name: np.zeros(self.n) for name in self.task.randomizable}
-            for i, rng in zip(idx, rngs):
-                drawn = self.task.draw_mods(rng, randomize, 1)
-                for name in self.mods:
-                    self.mods[name][i] = drawn[name][0] if name in drawn else 0.0
+    def parse_options(self, options) -> dict:
+        """Validated per-reset options (they apply to the episodes begun by that reset only)."""
+        if options is None:
+            options = {}
+        if not isinstance(options, dict):
+            raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
+        unknown = [k for k in options if k not in RESET_OPTIONS]
+        if unknown:
+            raise ValueError(f"reset options: unknown key(s) {unknown}; allowed: {RESET_OPTIONS}")
+        cfg = self.cfg
+        out = ResetOptions({
+            "size": parse_size("perturbation", options.get("perturbation", cfg.perturbation)),
+            "direction": parse_perturbation(options.get("perturbation_direction", cfg.perturbation_direction),
+                                            self.task.n_state),
+            "randomize": (self.task.check_randomize(options["randomize"]) if "randomize" in options
+                          else cfg.randomize),
+            "phase": None,
+        })
+        if options.get("phase") is not None:
+            ph = options["phase"]
+            if isinstance(ph, bool) or not isinstance(ph, (int, float, np.integer, np.floating)):
+                raise TypeError(f"phase must be a number in [0, 1), got {type(ph).__name__}")
+            ph = float(ph)
+            if not (0.0 <= ph < 1.0):
+                raise ValueError(f"phase must be in [0, 1), got {ph}")
+            out["phase"] = ph
+        return out
 
-    def _direction(self, direction, k, rng):
+    def reset_members(self, idx, rngs, options=None):
+        """Reset members ``idx`` (int array), each drawing from its own generator (so member
+        ``i`` of a vector env reproduces a scalar env with the same seed).
+
+        Each member draws one block of uniforms from its generator — the only per-member
+        Python work; everything else is vectorised.
+        """
+        if isinstance(options, ResetOptions):
+            opt = options
+        elif options is None:
+            opt = self._default_options
+        else:
+            opt = self.parse_options(options)
+        idx = np.asarray(idx, dtype=np.intp)
+        if idx.size == 0:
+            return
         n = self.task.n_state
+        D = self.cfg.decisions_per_wingbeat
+        rand = opt["randomize"]
+        names = [name for name, _ in self._rand]
+        width = 2 + n + 1 + 2 + len(names)
+        U = np.stack([r.random(width) for r in rngs])  # (B, width)
+        if opt["phase"] is None:
+            j = np.minimum((U[:, 0] * D).astype(np.int64), D - 1)
+        else:
+            j = np.full(idx.size, int(round(opt["phase"] * D)) % D)
+        k = j * self.m
+        direction = opt["direction"]
         if isinstance(direction, np.ndarray):
-            if direction.shape != (n,):
-                raise ValueError(f"perturbation_direction must have shape ({n},), got {direction.shape}")
-            return direction.copy()
-        if direction == "random":
-            return rng.normal(size=n) * self.scale
-        modes = np.flatnonzero(self.unstable if direction == "unstable" else (~self.unstable & (np.abs(self.task.trim.multipliers) < 1 - 1e-6)))
-        if modes.size == 0:
-            raise ValueError(f"the trim cycle has no {direction} Floquet mode")
-        i = modes[int(rng.integers(modes.size))]
-        psi = rng.uniform(0, 2 * np.pi)
-        return np.real(self.P[k][:, i] * np.exp(1j * psi))
+            d = np.broadcast_to(direction, (idx.size, n)).copy()
+        elif direction == "random":
+            d = ndtri(np.clip(U[:, 2:2 + n], 1e-300, 1.0)) * self.scale
+        else:
+            modes = np.flatnonzero(self.unstable if direction == "unstable" else self.stable)
+            if modes.size == 0:
+                raise ValueError(f"the trim cycle has no {direction} Floquet mode")
+            mi = modes[np.minimum((U[:, 1] * modes.size).astype(np.int64), modes.size - 1)]
+            psi = 2 * np.pi * U[:, 2]
+            vec = self.P[k, :, mi]  # (B, n)
+            d = np.real(vec * np.exp(1j * psi)[:, None])
+        nrm = np.linalg.norm(d / self.scale, axis=1)
+        fac = np.divide(opt["size"], nrm, out=np.zeros_like(nrm), where=nrm > 0)
+        self.k[idx] = k
+        self.beat[idx] = 0
+        self.x[idx] = self.x_ref[k] + d * fac[:, None]
+        self.a_prev[idx] = 0.0
+        self.t_episode[idx] = 0.0
+        g = self.cfg.gust
+        if g is not None:
+            self.gust_start[idx] = g.start if g.start is not None else \
+                g.start_range[0] + (g.start_range[1] - g.start_range[0]) * U[:, 2 + n]
+        tb = self.cfg.turbulence
+        if tb is not None:
+            self.turb[idx] = ndtri(np.clip(U[:, 3 + n:5 + n], 1e-300, 1.0)) * np.asarray(tb.sigma)
+        # per-episode parameters: always redrawn (nominal unless this episode randomises them)
+        self.mass_scale[idx] = 1.0
+        self.inertia_scale[idx] = 1.0
+        self.u_offset[idx] = 0.0
+        for c, (name, spec) in enumerate(self._rand):
+            v = rand.get(name, 0.0)
+            if not v:
+                continue
+            delta = v * (2.0 * U[:, 5 + n + c] - 1.0)
+            if spec.target == "mass_scale":
+                self.mass_scale[idx] = 1.0 + delta
+            elif spec.target == "inertia_scale":
+                self.inertia_scale[idx] = 1.0 + delta
+            else:
+                self.u_offset[idx, int(spec.target.split(":")[1])] = delta
 
     # -- step -----------------------------------------------------------------------------------
-    def wind(self, t_ep):
-        w = np.zeros((self.n, 2))
-        if self.cfg.gust is not None:
-            w += self.cfg.gust.wind(t_ep, self.gust_start)
-        if self.cfg.turbulence is not None:
-            w += self.turb
-        return w
+    def _wind(self):
+        """(N, m, 2) wind at each RK4 step's midpoint of the coming decision, or None."""
+        g, tb = self.cfg.gust, self.cfg.turbulence
+        if g is None and tb is None:
+            return None
+        w = np.zeros((self.n, self.m, 2))
+        if g is not None:
+            ts = self.t_episode[:, None] + (np.arange(self.m) + 0.5) * self.h
+            w += g.wind(ts, self.gust_start[:, None])
+        if tb is not None:
+            w += self.turb[:, None, :]
+        return w * self.wind_mask
 
-    def step(self, actions, noise=None):
-        """Advance every member by one decision. Returns (obs, reward, terminated, dev, ok)."""
-        a = np.clip(np.asarray(actions, dtype=float).reshape(self.n, -1), -1.0, 1.0)
-        u = self.u_ref + a * self.task.action_scale
-        disturbed = self.cfg.gust is not None or self.cfg.turbulence is not None
-        x = self.x
-        t = self.t_abs()
-        with np.errstate(all="ignore"):
-            if not disturbed:
-                x = self.task.advance(t, x, u, self.h, self.m, None, self.mods)
-            else:
-                for s in range(self.m):  # wind re-evaluated at every RK4 step midpoint
-                    w = self.wind(self.t_episode + (s + 0.5) * self.h)
-                    x = self.task.advance(t + s * self.h, x, u, self.h, 1, w, self.mods)
+    def step(self, a, noise=None):
+        """Advance every member by one decision with actions ``a`` (N, n_a), already finite.
+
+        Returns (obs, reward, terminated, dev, ok) — buffers owned by the core (copy to keep).
+        """
+        a = np.clip(a, -1.0, 1.0)
+        u = self.u_ref + a * self.a_scale + self.u_offset
+        res = self.task.flier.advance(self.t_grid[self.k], self.x, u, self.h, self.m, wind=self._wind(),
+                                      mods=Mods(self.mass_scale, self.inertia_scale))
         if self.cfg.turbulence is not None:
             self.turb = self.cfg.turbulence.advance(self.turb, self.dt, noise)
-        ok = np.all(np.isfinite(x), axis=-1)
-        x = np.where(ok[:, None], x, self.x)  # never propagate NaN/inf into observations
-        self.x = x
-        self.k = self.k + self.m
-        wrap = self.k >= self.nodes
-        self.beat = self.beat + wrap
-        self.k = np.where(wrap, self.k - self.nodes, self.k)
-        self.steps += 1
-        self.t_episode = self.t_episode + self.dt
+        ok = np.array(res.ok, dtype=bool)
+        _kernels.post_step(res.x, ok, self.x, self.k, self.beat, self.m, self.nodes, self.x_ref, self.scale,
+                           self.env_bound, self.weights, a, self.effort_w, self._x_out, self._obs, self._dev,
+                           self._rew, self._term)
+        self.x, self._x_out = self._x_out, self.x
+        self.t_episode += self.dt
         self.a_prev = a
-        dev = self.deviation()
-        outside = np.any(np.abs(dev) > self.env_bound, axis=-1)
-        terminated = outside | ~ok
-        reward = self.reward(dev, a)
-        reward = np.where(terminated, 0.0, reward)
-        return self.observe(dev), reward, terminated, dev, ok
+        return self._obs, self._rew, self._term, self._dev, ok
 
-    def reward(self, dev, a):
-        q = np.sum(self.weights * (dev / self.scale) ** 2, axis=-1)
-        return np.exp(-0.5 * q) - self.task.effort_weight * np.mean(a * a, axis=-1)
-
-    def observe(self, dev=None, idx=slice(None)):
-        dev = self.deviation(idx) if dev is None else dev
-        ph = 2 * np.pi * self.k[idx] / self.nodes
-        obs = np.concatenate(
-            [np.clip(dev / self.scale, -self.obs_bound, self.obs_bound), np.cos(ph)[:, None], np.sin(ph)[:, None], self.a_prev[idx]],
-            axis=-1,
-        )
-        return obs.astype(np.float32)
+    def observe(self, idx=slice(None)):
+        """(obs, dev) of members ``idx`` in their current state."""
+        x, k, a = self.x[idx], self.k[idx], self.a_prev[idx]
+        obs = np.empty((x.shape[0], self.n_obs), np.float32)
+        dev = np.empty_like(x)
+        _kernels.observe(np.ascontiguousarray(x), np.ascontiguousarray(k), self.nodes, self.x_ref, self.scale,
+                         self.env_bound, np.ascontiguousarray(a), obs, dev)
+        return obs, dev
 
     def info_arrays(self, dev, idx=slice(None)):
         return {

@@ -24,9 +24,18 @@ __all__ = ["DiscreteGust", "Turbulence", "GUST_DIRECTIONS"]
 GUST_DIRECTIONS = ("vertical", "horizontal")
 
 
-def _pos(name, v, allow_zero=False):
+def _num(name, v):
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(v).__name__}")
     v = float(v)
-    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+    if not np.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v}")
+    return v
+
+
+def _pos(name, v, allow_zero=False):
+    v = _num(name, v)
+    if v < 0 or (v == 0 and not allow_zero):
         raise ValueError(f"{name} must be {'>= 0' if allow_zero else '> 0'} and finite, got {v}")
     return v
 
@@ -56,14 +65,17 @@ class DiscreteGust:
     start_range: tuple = (0.0, 1.0)
 
     def __post_init__(self):
-        if not np.isfinite(self.amplitude):
-            raise ValueError(f"amplitude must be finite, got {self.amplitude}")
-        _pos("duration", self.duration)
+        _num("gust amplitude [m/s]", self.amplitude)
+        _pos("gust duration [s]", self.duration)
         if self.start is not None:
             _pos("start", self.start, allow_zero=True)
         if self.direction not in GUST_DIRECTIONS:
             raise ValueError(f"direction must be one of {GUST_DIRECTIONS}, got {self.direction!r}")
-        lo, hi = self.start_range
+        try:
+            lo, hi = self.start_range
+        except (TypeError, ValueError):
+            raise TypeError(f"start_range must be a pair (lo, hi) of times [s], got {self.start_range!r}") from None
+        lo, hi = _num("start_range[0]", lo), _num("start_range[1]", hi)
         if not (0 <= lo <= hi):
             raise ValueError(f"start_range must satisfy 0 <= lo <= hi, got {self.start_range}")
 
@@ -95,7 +107,10 @@ class Turbulence:
     correlation_time: float = 0.05
 
     def __post_init__(self):
-        s = np.asarray(self.sigma, float)
+        try:
+            s = np.asarray(self.sigma, float)
+        except (TypeError, ValueError):
+            raise TypeError(f"sigma must be two non-negative numbers [m/s], got {self.sigma!r}") from None
         if s.shape != (2,) or not np.all(np.isfinite(s)) or np.any(s < 0):
             raise ValueError(f"sigma must be two non-negative numbers, got {self.sigma}")
         _pos("correlation_time", self.correlation_time)

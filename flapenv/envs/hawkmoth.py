@@ -7,12 +7,10 @@ from typing import Optional
 
 import numpy as np
 
-from analysis import rk4
-
 from ..models import hawkmoth as hm
-from ..trim import TrimCycle, load_trim
+from ..trim import TrimCycle
 from .base import FlierEnv, FlierVectorEnv, make_config
-from .core import FlierTask
+from .core import FlierTask, Randomizable, resolve_trim
 
 __all__ = ["HawkmothTask", "HawkmothHoverEnv", "HawkmothHoverVectorEnv"]
 
@@ -30,9 +28,12 @@ class HawkmothTask(FlierTask):
     """
 
     name = "HawkmothHover"
-    state_names = ("z", "phi", "theta", "w", "phi_dot", "theta_dot")
+    state_names = hm.STATE_NAMES
     action_names = ("dU1", "dU2")
-    randomizable = ("mass", "inertia")
+    # relative ± ranges of body mass and pitch inertia; beyond ±50 % the hover cycle of the
+    # nominal animal is no longer a meaningful reference
+    randomizable = {"mass": Randomizable("mass_scale", 0.5), "inertia": Randomizable("inertia_scale", 0.5)}
+    wind_components = (1,)  # forward motion is restrained: vertical gusts only
 
     # deviation scales (obs normalisation, reward) and the termination envelope, per state:
     # z [m], φ [rad], θ [rad], w [m/s], φ̇ [rad/s], θ̇ [rad/s]
@@ -42,30 +43,24 @@ class HawkmothTask(FlierTask):
 
     def __init__(self, params: Optional[hm.HawkmothParams] = None, trim: Optional[TrimCycle] = None,
                  action_fraction: float = 0.05):
-        self.params = params or hm.HawkmothParams()
-        self.trim = trim if trim is not None else load_trim("hawkmoth")
+        if params is not None and not isinstance(params, hm.HawkmothParams):
+            raise TypeError(f"params must be a HawkmothParams or None, got {type(params).__name__}")
+        self.flier = hm.HawkmothFlier(params)
+        self.trim = resolve_trim("hawkmoth", self.flier.params, trim)
+        if isinstance(action_fraction, bool) or not isinstance(action_fraction, (int, float, np.integer, np.floating)):
+            raise TypeError(f"action_fraction must be a number in (0, 1], got {type(action_fraction).__name__}")
         af = float(action_fraction)
         if not (np.isfinite(af) and 0 < af <= 1):
             raise ValueError(f"action_fraction must be in (0, 1], got {action_fraction}")
-        Ud = self.params.U_dagger
+        Ud = self.flier.params.U_dagger
         self.u_trim = np.array([self.trim.inputs["U1"], self.trim.inputs["U2"]], dtype=float)
         self.action_scale = np.array([af * Ud, af * Ud])
-
-    def rhs(self, t, x, u, wind=None, mods=None):
-        mods = mods or {}
-        return hm.f_env(t, x, self.params, u[..., 0], u[..., 1],
-                        w_gust=None if wind is None else wind[..., 1],
-                        mass_scale=mods.get("mass"), inertia_scale=mods.get("inertia"))
-
-    def advance(self, t, x, u, h, n_steps, wind=None, mods=None):
-        t = np.asarray(t, float)
-        return rk4(lambda tt, xx, _: self.rhs(tt, xx, u, wind, mods), t, x, t + n_steps * h, n_steps).x
 
     def view_centre(self, t, x_ref):
         return np.array([0.0, -x_ref[0]])
 
     def side_view(self, t, x, u):
-        p = self.params
+        p = self.flier.params
         z, phi, th = x[0], x[1], x[2]
         c, s = np.cos(th), np.sin(th)
 
@@ -166,8 +161,6 @@ def _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, pert
     cfg = make_config(task, decisions_per_wingbeat=decisions_per_wingbeat,
                       perturbation=perturbation, perturbation_direction=perturbation_direction,
                       gust=gust, turbulence=turbulence, randomize=randomize)
-    if cfg.gust is not None and cfg.gust.direction != "vertical":
-        raise ValueError("the hawkmoth model restrains forward motion: only vertical gusts are supported")
     return task, cfg
 
 

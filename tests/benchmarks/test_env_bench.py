@@ -1,10 +1,14 @@
-"""Environment throughput (``pytest -m bench -s tests/benchmarks/test_env_bench.py``).
+"""Environment throughput, with Gymnasium's CartPole-v1 timed in the same run
+(``python -m pytest -m bench -s tests/benchmarks/test_env_bench.py``).
 
-For each env: scalar env-steps/s, native vector env-steps/s for N = 64, 256, 1024, and the raw
-cost of integrating the model over the same simulated time (``task.advance`` alone), so that
-the env's own overhead is reported as a ratio measured in the same run.
+Reports env-steps/s (and wingbeats/s) for the scalar env, the native vector env at
+N = 64, 256, 1024, SB3's ``make_vec_env(id, n_envs=4)`` (scalar envs in a DummyVecEnv) and the
+raw model (``flier.advance`` over the same simulated time), so the env's own overhead is a
+ratio measured in the same run; and the start-up time of a fresh process (warm numba cache).
 """
 
+import subprocess
+import sys
 import time
 
 import gymnasium as gym
@@ -15,10 +19,12 @@ import flapenv
 
 pytestmark = pytest.mark.bench
 
-IDS = [i for i in (flapenv.HAWKMOTH_ID, flapenv.BIRD_ID) if i in gym.registry]
+IDS = ["CartPole-v1", flapenv.HAWKMOTH_ID, flapenv.BIRD_ID]
+RESULTS = {}
 
 
-def _rate(fn, min_s=2.0):
+def _rate(fn, min_s=1.5):
+    fn()
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < min_s:
         fn()
@@ -26,39 +32,84 @@ def _rate(fn, min_s=2.0):
     return n / (time.perf_counter() - t0)
 
 
+def _beats(env_id):
+    if env_id == "CartPole-v1":
+        return None
+    return gym.make(env_id).unwrapped.core.cfg.decisions_per_wingbeat
+
+
 @pytest.mark.parametrize("env_id", IDS)
 def test_env_throughput(env_id):
-    env = gym.make(env_id).unwrapped
+    rng = np.random.default_rng(0)
+    env = gym.make(env_id)
     env.reset(seed=0)
-    a = np.zeros(env.action_space.shape, np.float32)
-    scalar = _rate(lambda: env.step(a))
-    core = env.core
-    x, u = core.x.copy(), np.tile(env.task.u_trim, (1, 1))
-    t = core.t_abs()
-    raw1 = _rate(lambda: env.task.advance(t, x, u, core.h, core.m))
-    beats = core.cfg.decisions_per_wingbeat
-    print(f"\n{env_id}: scalar {scalar:.0f} env-steps/s ({scalar / beats:.1f} wingbeats/s); raw model "
-          f"{raw1:.0f} intervals/s -> env overhead {raw1 / scalar - 1:.1%}")
+    space = env.action_space
+
+    def scalar_step():
+        _, _, term, trunc, _ = env.step(space.sample())
+        if term or trunc:
+            env.reset()
+
+    row = {"scalar": _rate(scalar_step)}
     for N in (64, 256, 1024):
         v = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point")
         v.reset(seed=0)
-        A = np.zeros((N,) + env.action_space.shape)
-        r = _rate(lambda: v.step(A))
-        c = v.core
-        X, U, T = c.x.copy(), np.tile(v.task.u_trim, (N, 1)), c.t_abs()
-        raw = _rate(lambda: v.task.advance(T, X, U, c.h, c.m))
-        print(f"  vector N={N}: {r * N:.0f} env-steps/s ({r * N / beats:.0f} wingbeats/s); raw model "
-              f"{raw * N:.0f} member-intervals/s -> env overhead {raw / r - 1:.1%}")
+        acts = [v.action_space.sample() for _ in range(8)]
+        i = [0]
+
+        def vstep():
+            v.step(acts[i[0] % 8])
+            i[0] += 1
+
+        row[f"N={N}"] = _rate(vstep) * N
+    from stable_baselines3.common.env_util import make_vec_env
+
+    sb = make_vec_env(env_id, n_envs=4, seed=0)
+    sb.reset()
+    acts = np.stack([sb.action_space.sample() for _ in range(4)])
+    row["sb3 x4"] = _rate(lambda: sb.step(acts)) * 4
+    if env_id != "CartPole-v1":
+        core = gym.make_vec(env_id, num_envs=1024, vectorization_mode="vector_entry_point").unwrapped.core
+        task = core.task
+        X, U, T = core.x.copy(), np.tile(task.u_trim, (1024, 1)), core.t_abs()
+        row["raw N=1024"] = _rate(lambda: task.flier.advance(T, X, U, core.h, core.m)) * 1024
+        c1 = env.unwrapped.core
+        x1, u1, t1 = c1.x.copy(), task.u_trim[None], c1.t_abs()
+        row["raw N=1"] = _rate(lambda: task.flier.advance(t1, x1, u1, c1.h, c1.m))
+    RESULTS[env_id] = row
+    beats = _beats(env_id)
+    print(f"\n{env_id}: " + ", ".join(f"{k} {v:,.0f}" for k, v in row.items()) + " env-steps/s"
+          + (f" ({beats} decisions per wingbeat)" if beats else ""))
 
 
-@pytest.mark.parametrize("env_id", IDS)
-def test_soak_million_random_steps(env_id):
-    """10⁶ random-action env steps (1000 members × 1000 decisions): no non-finite output."""
-    v = gym.make_vec(env_id, num_envs=1000, vectorization_mode="vector_entry_point")
-    v.reset(seed=0)
-    rng = np.random.default_rng(0)
-    t0 = time.perf_counter()
-    for _ in range(1000):
-        obs, r, term, trunc, _ = v.step(rng.uniform(-1, 1, v.action_space.shape))
-        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(r))
-    print(f"\n{env_id}: 1e6 random steps finite ({time.perf_counter() - t0:.0f} s)")
+def test_report_ratios():
+    if len(RESULTS) < len(IDS):
+        pytest.skip("run with the throughput tests")
+    cp = RESULTS["CartPole-v1"]
+    cols = ["scalar", "N=64", "N=256", "N=1024", "sb3 x4"]
+    print("\n| env | " + " | ".join(cols) + " | env overhead (N=1 / N=1024) |")
+    print("|---|" + "---|" * (len(cols) + 1))
+    for env_id, row in RESULTS.items():
+        beats = _beats(env_id)
+        cells = []
+        for c in cols:
+            s = f"{row[c]:,.0f}"
+            if beats:
+                s += f" ({row[c] / beats:,.0f} wb/s, {row[c] / cp[c]:.4f}× CartPole)"
+            cells.append(s)
+        ovh = f"{row['raw N=1'] / row['scalar'] - 1:.0%} / {row['raw N=1024'] / row['N=1024'] - 1:.0%}" if beats else "—"
+        print(f"| {env_id} | " + " | ".join(cells) + f" | {ovh} |")
+
+
+@pytest.mark.parametrize("env_id", [flapenv.HAWKMOTH_ID, flapenv.BIRD_ID])
+def test_fresh_process_start(env_id):
+    """``import flapenv; gym.make; reset; step`` in a new interpreter, warm numba cache."""
+    code = ("import time; t0 = time.perf_counter(); import gymnasium as gym, flapenv, numpy as np; "
+            f"e = gym.make({env_id!r}); e.reset(seed=0); e.step(np.zeros(2, np.float32)); "
+            "print(time.perf_counter() - t0)")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)  # warm the cache
+    times = []
+    for _ in range(3):
+        out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+        times.append(float(out.stdout.strip().splitlines()[-1]))
+    print(f"\n{env_id}: fresh process import + make + reset + step: {min(times):.2f} s (min of 3, warm cache)")

@@ -1,0 +1,149 @@
+"""The one flier protocol that environments, analyses and controllers use.
+
+A *flier* is a time-periodic, control-affine-or-not vector field with named states and inputs,
+implemented by :class:`flapenv.models.hawkmoth.HawkmothFlier` and
+:class:`flapenv.models.bird.BirdFlier`. Everything is batched over a leading member axis and the
+hot paths (the field, its Jacobian, the fixed-step RK4 loop of the environments) run in compiled
+(numba) kernels; there is no second copy of the physics.
+
+Conventions shared by every flier
+---------------------------------
+* ``t``: time [s], a float or an array broadcastable to ``x.shape[:-1]``.
+* ``x``: states ``(..., n)`` in the order of ``state_names``; angles in radians.
+* ``u``: inputs ``(..., n_u)`` in the order of ``input_names`` (physical units, radians for
+  angles), broadcastable to the batch.
+* ``wind``: inertial air velocity ``(..., 2)`` = (forward-horizontal, down) [m/s], uniform
+  around the flier, or None. A flier that cannot feel a component (the hawkmoth restrains
+  forward motion) documents which one it uses.
+* ``mods``: per-member parameter modifications, a :class:`Mods` or None. ``mass_scale`` and
+  ``inertia_scale`` are **multiplicative** scales of the body mass and pitch inertia (1 = nominal).
+* Non-finite states never raise: ``f`` returns non-finite derivatives for those members, and
+  ``advance`` freezes a member at its last finite state and reports it in ``ok``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Flier", "Mods", "AdvanceResult", "as_mods", "batch_inputs"]
+
+
+@dataclass(frozen=True)
+class Mods:
+    """Per-member body modifications (arrays broadcastable to the batch, or floats).
+
+    Attributes
+    ----------
+    mass_scale : float or ndarray
+        Body mass factor [-] (> 0): m_body → m_body · mass_scale (wing mass unchanged).
+    inertia_scale : float or ndarray
+        Body pitch-inertia factor [-] (> 0): I_body → I_body · inertia_scale.
+    """
+
+    mass_scale: object = 1.0
+    inertia_scale: object = 1.0
+
+
+def as_mods(mods, n: int):
+    """(mass_scale (n,), inertia_scale (n,)) float arrays from a :class:`Mods`, a dict with the
+    same keys, or None; validated (finite, > 0)."""
+    if mods is None:
+        return np.ones(n), np.ones(n)
+    if isinstance(mods, dict):
+        unknown = set(mods) - {"mass_scale", "inertia_scale"}
+        if unknown:
+            raise ValueError(f"mods: unknown keys {sorted(unknown)}; allowed: mass_scale, inertia_scale")
+        mods = Mods(**mods)
+    if not isinstance(mods, Mods):
+        raise TypeError(f"mods must be a Mods, a dict or None, got {type(mods).__name__}")
+    out = []
+    for name in ("mass_scale", "inertia_scale"):
+        v = np.asarray(getattr(mods, name), dtype=float)
+        try:
+            v = np.broadcast_to(v, (n,))
+        except ValueError:
+            raise ValueError(f"mods.{name} must broadcast to ({n},), got shape {v.shape}") from None
+        if not np.all(np.isfinite(v) & (v > 0)):
+            raise ValueError(f"mods.{name} must be finite and > 0 (a multiplicative scale)")
+        out.append(np.ascontiguousarray(v, dtype=float))
+    return out[0], out[1]
+
+
+def batch_inputs(name, value, n: int, width: int):
+    """A float array (n, width) broadcast from ``value`` (finite-checked is the caller's job)."""
+    a = np.asarray(value, dtype=float)
+    try:
+        return np.ascontiguousarray(np.broadcast_to(a, (n, width)))
+    except ValueError:
+        raise ValueError(f"{name} must broadcast to ({n}, {width}), got shape {a.shape}") from None
+
+
+@dataclass(frozen=True)
+class AdvanceResult:
+    """What :meth:`Flier.advance` returns.
+
+    Attributes
+    ----------
+    x : ndarray (N, n)
+        States after the steps (a member that turned non-finite is frozen at its last finite
+        state).
+    ok : ndarray of bool (N,)
+        False where the integration turned non-finite.
+    """
+
+    x: np.ndarray
+    ok: np.ndarray
+
+
+@runtime_checkable
+class Flier(Protocol):
+    """What every flier model provides (see the module docstring for the conventions)."""
+
+    name: str
+    state_names: tuple
+    input_names: tuple
+    params: object
+
+    @property
+    def period(self) -> float:
+        """Flapping period T [s]."""
+
+    @property
+    def u_nominal(self) -> np.ndarray:
+        """Inputs ``(n_u,)`` of the parameter set's own gait (the trim inputs of the paper)."""
+
+    def f(self, t, x, u=None, *, wind=None, mods=None) -> np.ndarray:
+        """dx/dt, shape ``(..., n)``; ``u=None`` → :attr:`u_nominal`."""
+
+    def f_and_dfdx(self, t, x, u=None, *, wind=None, mods=None):
+        """(dx/dt (..., n), ∂f/∂x (..., n, n)) from one kernel evaluation."""
+
+    def advance(self, t0, x, u, h: float, n_steps: int, *, wind=None, mods=None) -> AdvanceResult:
+        """``n_steps`` classical RK4 steps of size ``h`` from times ``t0`` (N,) and states
+        ``x`` (N, n) with inputs ``u`` (N, n_u) held; ``wind`` (N, 2) held or (N, n_steps, 2)
+        per step (evaluated at each step's midpoint), or None."""
+
+
+def check_state(x, n: int, names) -> np.ndarray:
+    """x as a float array (..., n) or a ValueError naming the layout."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 0 or x.shape[-1] != n:
+        raise ValueError(f"x must have shape (..., {n}) = {list(names)}, got {np.shape(x)}")
+    return x
+
+
+def rk4_advance_wind(wind, N: int, n_steps: int):
+    """Wind as a contiguous (N, n_steps, 2) array (zeros for None)."""
+    if wind is None:
+        return np.zeros((N, n_steps, 2))
+    w = np.asarray(wind, dtype=float)
+    if w.ndim == 2:
+        w = w[:, None, :]
+    try:
+        w = np.broadcast_to(w, (N, n_steps, 2))
+    except ValueError:
+        raise ValueError(f"wind must have shape ({N}, 2) or ({N}, {n_steps}, 2), got {np.shape(wind)}") from None
+    return np.ascontiguousarray(w)

@@ -1,0 +1,44 @@
+"""Packaging: the environments work without the training stack, and torch is not hard-pinned."""
+
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+BLOCK = """
+import sys
+class _Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in {'torch', 'stable_baselines3', 'control', 'tensorboard'}:
+            raise ImportError(f'blocked for the test: {name}')
+sys.meta_path.insert(0, _Block())
+"""
+
+
+def test_envs_import_and_step_without_torch_or_sb3():
+    code = BLOCK + """
+import numpy as np, gymnasium as gym, flapenv
+for env_id in (flapenv.HAWKMOTH_ID, flapenv.BIRD_ID):
+    e = gym.make(env_id)
+    e.reset(seed=0)
+    obs, r, *_ = e.step(np.zeros(2, np.float32))
+    assert np.all(np.isfinite(obs))
+import analysis
+assert not any(m.split('.')[0] in ('torch', 'stable_baselines3') for m in sys.modules)
+print('ok')
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr
+
+
+def test_torch_is_pinned_in_constraints_not_in_dependencies():
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    deps = meta["dependencies"]
+    assert not any(d.startswith("torch") for d in deps)
+    assert not any(d.startswith("stable-baselines3") for d in deps)
+    train = meta["optional-dependencies"]["train"]
+    torch_req = [d for d in train if d.startswith("torch")]
+    assert torch_req and "==" not in torch_req[0]
+    assert "torch==" in (ROOT / "constraints.txt").read_text()
