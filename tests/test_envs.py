@@ -119,7 +119,9 @@ def _floquet_run(env, direction, phase, beats, size=1e-6):
     for _ in range(beats * d):
         _, _, term, _, info = env.step(np.zeros(env.action_space.shape, np.float32))
         assert not term
-    return c0, info["floquet_coordinates"]
+    c1 = info["floquet_coordinates"]  # real pairs (Re, Im): no complex numbers in info
+    assert c0.dtype == np.float64 and c0.shape[-1] == 2
+    return c0[:, 0] + 1j * c0[:, 1], c1[:, 0] + 1j * c1[:, 1]
 
 
 def test_zero_action_stays_on_trim_cycle(env_id):
@@ -243,3 +245,117 @@ def test_vector_reset_mask_resets_only_masked_members(env_id):
 def test_hawkmoth_rejects_horizontal_gust():
     with pytest.raises(ValueError, match="vertical"):
         gym.make(flapenv.HAWKMOTH_ID, gust={"direction": "horizontal"})
+
+
+# -- hostile input (issue: nothing silently wrong) ---------------------------------------------
+def test_per_reset_randomize_applies_to_that_episode_only(env_id):
+    env = gym.make(env_id)
+    core = env.unwrapped.core
+    env.reset(seed=0, options={"randomize": {"mass": 0.4}})
+    assert core.mass_scale[0] != 1.0
+    env.reset()  # plain reset: nominal again
+    assert core.mass_scale[0] == 1.0 and core.inertia_scale[0] == 1.0
+    v = gym.make_vec(env_id, num_envs=4, vectorization_mode="vector_entry_point", max_episode_steps=2)
+    v.reset(seed=0, options={"randomize": {"mass": 0.4}})
+    assert np.all(v.unwrapped.core.mass_scale != 1.0)
+    for _ in range(2):  # the autoreset after truncation uses the constructor's (empty) randomisation
+        v.step(np.zeros((4, 2)))
+    np.testing.assert_array_equal(v.unwrapped.core.mass_scale, 1.0)
+
+
+@pytest.mark.parametrize("spec", [{"mass": 2.0}, {"inertia": 1.0}, {"mass": -0.1}, {"mass": float("nan")}])
+def test_randomize_ranges_validated_at_construction(env_id, spec):
+    with pytest.raises(ValueError, match=r"randomize\[.*\] must be in \[0, 0.5\]"):
+        gym.make(env_id, randomize=spec)
+    env = gym.make(env_id)
+    with pytest.raises(ValueError, match="randomize"):
+        env.reset(seed=0, options={"randomize": spec})
+
+
+def test_non_finite_actions_are_refused_before_integration(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    x0 = env.unwrapped.core.x.copy()
+    for bad in (np.array([np.nan, 0.0]), np.array([0.0, np.inf]), np.array([-np.inf, np.nan])):
+        with pytest.raises(ValueError, match="action must be finite"):
+            env.step(bad.astype(np.float32))
+    np.testing.assert_array_equal(env.unwrapped.core.x, x0)  # nothing was integrated
+    v = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
+    v.reset(seed=0)
+    a = np.zeros((3, 2))
+    a[1, 0] = np.nan
+    with pytest.raises(ValueError, match=r"member\(s\) \[1\]"):
+        v.step(a)
+    obs, *_ = v.step(np.zeros((3, 2)))  # the batch is still usable
+    assert np.all(np.isfinite(obs))
+
+
+def test_divergence_terminates_the_member_cleanly(env_id):
+    """A gust far beyond any physical value blows the integration up: the member terminates with
+    integration_ok False and a finite, in-space observation; the other members carry on."""
+    gust = {"amplitude": 1e12, "duration": 0.5, "start": 0.0}
+    env = gym.make(env_id, gust=gust)
+    env.reset(seed=0)
+    obs, r, term, trunc, info = env.step(np.zeros(2, np.float32))
+    assert term and r == 0.0 and not info["integration_ok"]
+    assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs)
+    v = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point",
+                     turbulence={"sigma": (0.0, 0.0)})
+    v.reset(seed=0)
+    core = v.unwrapped.core
+    core.x[1, :] = 1e300  # member 1 far off: its RK4 stages overflow
+    obs, r, term, trunc, info = v.step(np.zeros((3, 2)))
+    assert term[1] and not info["integration_ok"][1] and info["integration_ok"][0]
+    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(info["final_obs"][1]))
+
+
+@pytest.mark.parametrize("mask", [[0, 2, 1], [True, False], np.ones((3, 1), bool), np.array([1, 0, 1]), [True] * 4])
+def test_reset_mask_validated(env_id, mask):
+    v = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
+    v.reset(seed=0)
+    with pytest.raises(ValueError, match="reset_mask must be a boolean array of shape"):
+        v.reset(options={"reset_mask": mask})
+
+
+def test_unknown_options_and_bad_disturbances_refused(env_id):
+    env = gym.make(env_id)
+    with pytest.raises(ValueError, match="perturbaton"):
+        env.reset(seed=0, options={"perturbaton": 0.1})
+    with pytest.raises(ValueError, match="start_range"):
+        gym.make(env_id, gust={"start_range": (0.0, float("inf"))})
+    with pytest.raises(TypeError, match="amplitude"):
+        gym.make(env_id, gust={"amplitude": "x"})
+    with pytest.raises(TypeError, match="gust"):
+        gym.make(env_id, gust={"amplitud": 1.0})
+    from flapenv.envs.sb3 import SB3VecEnv
+
+    venv = SB3VecEnv(gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point"), seed=0)
+    venv.set_options({"perturbaton": 0.1})
+    with pytest.raises(ValueError, match="perturbaton"):
+        venv.reset()
+
+
+def test_vector_env_lifecycle_and_seeds(env_id):
+    v = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+    with pytest.raises(RuntimeError, match="before reset"):
+        v.step(np.zeros((2, 2)))
+    with pytest.raises(TypeError, match="seed"):
+        v.reset(seed=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="seed"):
+        v.reset(seed=-3)
+    v.reset(seed=[1, 2])
+    v.step(np.zeros((2, 2)))
+    v.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        v.step(np.zeros((2, 2)))
+
+
+def test_info_has_success_reward_parts_and_no_complex_numbers(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=0, options={"perturbation": 0.0})
+    obs, r, term, trunc, info = env.step(np.full(2, 0.5, np.float32))
+    assert info["is_success"] is True  # on the cycle: inside the success radius
+    assert r == pytest.approx(info["reward_tracking"] + info["reward_effort"], abs=1e-12)
+    assert info["reward_effort"] == pytest.approx(-0.05 * 0.25)
+    for k, val in info.items():
+        assert not np.iscomplexobj(val), k

@@ -17,8 +17,9 @@ from ..models._jit import njit
 
 @njit
 def post_step(x_new, ok, x_old, k, beat, m, nodes, x_ref, scale, bound, weights, a, effort_w,
-              x_out, obs, dev, reward, term):
-    """Fill ``x_out, obs, dev, reward, term`` and advance ``k``/``beat`` in place.
+              x_out, obs, dev, reward, term, cost, effort):
+    """Fill ``x_out, obs, dev, reward, term``, the weighted squared deviation ``cost``
+    (Σ wᵢ (δxᵢ/sᵢ)²) and the effort mean(a²), and advance ``k``/``beat`` in place.
 
     A member whose new state is not finite keeps its old state (``ok`` is set False) and
     terminates; its observation stays finite and inside the observation space.
@@ -60,6 +61,8 @@ def post_step(x_new, ok, x_old, k, beat, m, nodes, x_ref, scale, bound, weights,
             obs[i, n + 2 + j] = a[i, j]
             e += a[i, j] * a[i, j]
         term[i] = out
+        cost[i] = q
+        effort[i] = e / na
         reward[i] = 0.0 if out else math.exp(-0.5 * q) - effort_w * e / na
 
 
@@ -91,5 +94,6 @@ def warm_up():
     one = np.ones(n)
     a = np.zeros((1, na))
     post_step(x, np.ones(1, np.bool_), x, np.zeros(1, np.int64), np.zeros(1, np.int64), 1, 4, ref, one, one, one,
-              a, 0.0, x.copy(), np.zeros((1, n + 2 + na), np.float32), x.copy(), np.zeros(1), np.zeros(1, np.bool_))
+              a, 0.0, x.copy(), np.zeros((1, n + 2 + na), np.float32), x.copy(), np.zeros(1), np.zeros(1, np.bool_),
+              np.zeros(1), np.zeros(1))
     observe(x, np.zeros(1, np.int64), 4, ref, one, one, a, np.zeros((1, n + 2 + na), np.float32), x.copy())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Optional
 
 import gymnasium as gym
@@ -10,7 +11,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .core import EnvConfig, FlierCore, FlierTask, parse_perturbation, parse_size
+from .core import SUCCESS_RADIUS, EnvConfig, FlierCore, FlierTask, parse_perturbation, parse_size
 from .disturbances import DiscreteGust, Turbulence
 
 __all__ = ["FlierEnv", "FlierVectorEnv", "make_config"]
@@ -118,7 +119,12 @@ class FlierEnv(gym.Env):
         obs, rew, term, dev, ok = self.core.step(a, noise)
         self._u = self.task.u_trim + np.clip(a[0], -1, 1) * self.task.action_scale
         info = self._info(dev)
+        c = self.core
+        term0 = bool(term[0])
         info["integration_ok"] = bool(ok[0])
+        info["reward_tracking"] = 0.0 if term0 else math.exp(-0.5 * float(c.cost[0]))
+        info["reward_effort"] = 0.0 if term0 else -c.effort_w * float(c.effort[0])
+        info["is_success"] = (not term0) and float(c.cost[0]) <= SUCCESS_RADIUS ** 2
         if self.render_mode == "human":
             self.render()
         return obs[0].copy(), float(rew[0]), bool(term[0]), False, info
@@ -127,8 +133,9 @@ class FlierEnv(gym.Env):
         c = self.core
         k = int(c.k[0])
         d = dev[0].copy()
+        fc = c.P_inv[k] @ d
         return {"phase": k / c.nodes, "wingbeat": int(c.beat[0]), "deviation": d,
-                "floquet_coordinates": c.P_inv[k] @ d}
+                "floquet_coordinates": np.stack([fc.real, fc.imag], axis=-1)}
 
     def render(self):
         if self.render_mode is None:
@@ -256,7 +263,7 @@ class FlierVectorEnv(VectorEnv):
         trunc = np.zeros(self.num_envs, dtype=bool)
         if self.max_episode_steps is not None:
             trunc = (self._episode_steps >= self.max_episode_steps) & ~term
-        infos = self._masked(self.core.info_arrays(dev))
+        infos = self._masked(self.core.info_arrays(dev, stepped=True))
         infos["integration_ok"], infos["_integration_ok"] = ok, np.ones(self.num_envs, bool)
         done = term | trunc
         if done.any():
@@ -273,7 +280,7 @@ class FlierVectorEnv(VectorEnv):
             self._episode_steps[idx] = 0
             o2, dev2 = self.core.observe(idx)
             obs[idx] = o2
-            for k, v in self.core.info_arrays(dev2, idx).items():  # the new episodes' first infos
+            for k, v in self.core.info_arrays(dev2, idx).items():  # the new episodes' first infos (phase etc.)
                 infos[k] = infos[k].copy()
                 infos[k][idx] = v
         return obs, rew, term, trunc, infos

@@ -22,8 +22,11 @@ from ..trim import TrimCycle
 from . import _kernels
 from .disturbances import DiscreteGust, Turbulence
 
-__all__ = ["FlierTask", "FlierCore", "EnvConfig", "Randomizable", "parse_perturbation", "RESET_OPTIONS"]
+__all__ = ["FlierTask", "FlierCore", "EnvConfig", "Randomizable", "parse_perturbation", "RESET_OPTIONS", "SUCCESS_RADIUS"]
 
+#: Weighted deviation sqrt(Σ wᵢ (δxᵢ/sᵢ)²) within which an episode that ends counts as a success
+#: (the size of the default initial perturbation); see ``info["is_success"]``.
+SUCCESS_RADIUS = 0.5
 #: Keys accepted in ``reset(options=...)`` (the vector env also takes ``reset_mask``).
 RESET_OPTIONS = ("perturbation", "perturbation_direction", "phase", "randomize")
 
@@ -232,6 +235,8 @@ class FlierCore:
         self._dev = np.empty((N, n_s))
         self._rew = np.empty(N)
         self._term = np.empty(N, dtype=bool)
+        self.cost = np.zeros(N)  # Σ wᵢ (δxᵢ/sᵢ)² after the last step
+        self.effort = np.zeros(N)  # mean(a²) of the last step
         self._default_options = self.parse_options(None)
         _kernels.warm_up()
 
@@ -374,7 +379,7 @@ class FlierCore:
         ok = np.array(res.ok, dtype=bool)
         _kernels.post_step(res.x, ok, self.x, self.k, self.beat, self.m, self.nodes, self.x_ref, self.scale,
                            self.env_bound, self.weights, a, self.effort_w, self._x_out, self._obs, self._dev,
-                           self._rew, self._term)
+                           self._rew, self._term, self.cost, self.effort)
         self.x, self._x_out = self._x_out, self.x
         self.t_episode += self.dt
         self.a_prev = a
@@ -389,10 +394,22 @@ class FlierCore:
                          self.env_bound, np.ascontiguousarray(a), obs, dev)
         return obs, dev
 
-    def info_arrays(self, dev, idx=slice(None)):
-        return {
+    def floquet_real(self, dev, k):
+        """Floquet coordinates as real pairs (..., n, 2) = (Re c, Im c)."""
+        c = self.floquet_coordinates(dev, k)
+        return np.stack([c.real, c.imag], axis=-1)
+
+    def info_arrays(self, dev, idx=slice(None), stepped=False):
+        """Per-member info (real arrays only). ``stepped``: also the reward's components and
+        ``is_success`` of the last step (members ``idx`` must then be all members)."""
+        out = {
             "phase": self.k[idx] / self.nodes,
             "wingbeat": self.beat[idx].copy(),
             "deviation": dev.copy(),
-            "floquet_coordinates": self.floquet_coordinates(dev, self.k[idx]),
+            "floquet_coordinates": self.floquet_real(dev, self.k[idx]),
         }
+        if stepped:
+            out["reward_tracking"] = np.where(self._term, 0.0, np.exp(-0.5 * self.cost))
+            out["reward_effort"] = np.where(self._term, 0.0, -self.effort_w * self.effort)
+            out["is_success"] = ~self._term & (self.cost <= SUCCESS_RADIUS ** 2)
+        return out

@@ -29,8 +29,13 @@ class SB3VecEnv(VecEnv):
         self.render_mode = None
 
     def reset(self):
-        obs, _ = self.venv.reset(seed=self._seed)
+        # SB3 keeps one options dict per env (set_options); the native vector env takes one
+        opts = [o for o in getattr(self, "_options", []) if o]
+        if any(o != opts[0] for o in opts):
+            raise ValueError("SB3VecEnv: set_options must give every member the same options (one native vector env)")
+        obs, _ = self.venv.reset(seed=self._seed, options=dict(opts[0]) if opts else None)
         self._seed = None  # seed once; later resets continue the streams
+        self._reset_options()
         return obs
 
     def step_async(self, actions):
