@@ -923,12 +923,14 @@ def hover_trim_cycle(p=None, n_steps: int = 480):
     map on that grid (what the environment experiences); they differ from the adaptive
     reference by ~1e-3 (docs/hawkmoth.md, "RK4 convergence").
     """
-    from flapenv.trim import TrimCycle
+    from flapenv.trim import TrimCycle, params_record
 
     p = _p(p)
     res = hover_orbit(p, U2=0.0, n_steps=n_steps, n_segments=1)
+    if not res.success:
+        raise RuntimeError(f"hawkmoth hover trim did not converge: {res.message}")
     meta = dict(
-        model="flapenv.models.hawkmoth", params=dataclasses.asdict(p), U_dagger=p.U_dagger,
+        model="flapenv.models.hawkmoth", params=params_record(p), U_dagger=p.U_dagger,
         U_R_over_U_dagger=res.U_R_over_U_dagger, gauge="U2 = 0 (pure cosine torque)",
         integrator="RK4 fixed step", solver="analysis.shoot (LM, FD STM, U1 free, z(0) = 0)",
         tol=1e-10,

@@ -86,19 +86,45 @@ def _spaces(core: FlierCore):
 
 
 class FlierEnv(gym.Env):
-    """Base of the scalar flier environments (see the subclasses for the manuals)."""
+    """Base of the scalar flier environments (see the subclasses for the manuals).
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+    Rendering: ``render_mode="rgb_array"`` returns the frame of the current state;
+    ``"rgb_array_list"`` returns the ``render_frames_per_decision`` frames *inside* the last
+    decision interval (for smooth video, e.g. with Gymnasium's ``RecordVideo``); ``"human"``
+    shows those frames in a window. ``metadata["render_fps"]`` is simulated time slowed down by
+    ``render_slow_motion``: frames per decision / (decision interval × slow-motion factor).
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array", "rgb_array_list"], "render_fps": 30}
     render_scale = 0.3  # metres across the frame
+    render_slow_motion = 1.0  # default slow-motion factor of videos
 
-    def __init__(self, task: FlierTask, cfg: EnvConfig, render_mode: Optional[str] = None):
+    def __init__(self, task: FlierTask, cfg: EnvConfig, render_mode: Optional[str] = None, *, render_width=600,
+                 render_height=400, render_frames_per_decision=1, render_slow_motion=None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.task, self.cfg = task, cfg
         self.core = FlierCore(task, cfg, 1)
         self.observation_space, self.action_space = _spaces(self.core)
         self.render_mode = render_mode
+        F = render_frames_per_decision
+        m = self.core.m
+        if isinstance(F, bool) or not isinstance(F, (int, np.integer)) or F < 1 or m % F:
+            divs = [d for d in range(1, m + 1) if m % d == 0]
+            raise ValueError(f"render_frames_per_decision must divide the {m} RK4 steps of a decision; allowed: {divs}")
+        slow = self.render_slow_motion if render_slow_motion is None else render_slow_motion
+        if isinstance(slow, bool) or not isinstance(slow, (int, float, np.integer, np.floating)) \
+                or not (math.isfinite(slow) and slow > 0):
+            raise ValueError(f"render_slow_motion must be a number > 0, got {slow!r}")
+        for name, v in (("render_width", render_width), ("render_height", render_height)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 64 <= v <= 4096:
+                raise ValueError(f"{name} must be an integer in [64, 4096] pixels, got {v!r}")
+        self._render_size = (int(render_width), int(render_height))
+        self._frames_per_decision = int(F)
+        self._slow = float(slow)
+        self.metadata = dict(type(self).metadata, render_fps=F / (self.core.dt * self._slow))
         self._renderer = None
+        self._frames = []
         self._u = task.u_trim.copy()
         self._shape = (task.n_action,)
         self._zero = np.zeros(1, dtype=np.intp)
@@ -109,15 +135,18 @@ class FlierEnv(gym.Env):
         self.core.reset_members(self._zero, [self.np_random], options)
         self._u = self.task.u_trim.copy()
         obs, dev = self.core.observe()
-        if self.render_mode == "human":
-            self.render()
+        if self.render_mode in ("human", "rgb_array_list"):
+            self._frames = [self._draw()]
         return obs[0], self._info(dev)
 
     def step(self, action):
         a = check_action(self.task, action, self._shape)[None]
         noise = self.np_random.normal(size=(1, 2)) if self.cfg.turbulence is not None else None
+        sub = self._sub_frames_start() if self.render_mode in ("human", "rgb_array_list") else None
         obs, rew, term, dev, ok = self.core.step(a, noise)
-        self._u = self.task.u_trim + np.clip(a[0], -1, 1) * self.task.action_scale
+        self._u = self.task.u_trim + np.clip(a[0], -1, 1) * self.task.action_scale + self.core.u_offset[0]
+        if sub is not None:
+            self._frames = self._sub_frames(*sub)
         info = self._info(dev)
         c = self.core
         term0 = bool(term[0])
@@ -125,9 +154,7 @@ class FlierEnv(gym.Env):
         info["reward_tracking"] = 0.0 if term0 else math.exp(-0.5 * float(c.cost[0]))
         info["reward_effort"] = 0.0 if term0 else -c.effort_w * float(c.effort[0])
         info["is_success"] = (not term0) and float(c.cost[0]) <= SUCCESS_RADIUS ** 2
-        if self.render_mode == "human":
-            self.render()
-        return obs[0].copy(), float(rew[0]), bool(term[0]), False, info
+        return obs[0].copy(), float(rew[0]), term0, False, info
 
     def _info(self, dev):
         c = self.core
@@ -137,24 +164,64 @@ class FlierEnv(gym.Env):
         return {"phase": k / c.nodes, "wingbeat": int(c.beat[0]), "deviation": d,
                 "floquet_coordinates": np.stack([fc.real, fc.imag], axis=-1)}
 
+    # -- rendering ------------------------------------------------------------------------------
+    def _sub_frames_start(self):
+        c = self.core
+        return c.x.copy(), int(c.k[0]), float(c.t_episode[0]), int(c.beat[0]), c._wind()
+
+    def _sub_frames(self, x0, k0, t_ep0, beat0, wind):
+        """Frames at the F sub-instants of the decision just taken (re-integrated for display)."""
+        c = self.core
+        F = self._frames_per_decision
+        q = c.m // F
+        u = (self.task.u_trim + np.clip(c.a_prev[0], -1, 1) * self.task.action_scale + c.u_offset[0])[None]
+        from ..models.protocol import Mods
+
+        frames, x = [], x0
+        for j in range(1, F + 1):
+            if j < F:
+                w = None if wind is None else wind[:, (j - 1) * q:j * q]
+                t0 = c.t_grid[(k0 + (j - 1) * q) % c.nodes]
+                x = c.task.flier.advance(np.array([t0]), x, u, c.h, q, wind=w,
+                                         mods=Mods(c.mass_scale, c.inertia_scale)).x
+                kk = k0 + j * q
+                frames.append(self._draw(x[0], kk % c.nodes, t_ep0 + j * q * c.h, beat0 + kk // c.nodes))
+            else:
+                frames.append(self._draw())
+        return frames
+
+    def _draw(self, x=None, k=None, t_ep=None, beat=None):
+        c = self.core
+        x = c.x[0] if x is None else x
+        k = int(c.k[0]) if k is None else int(k)
+        t_ep = float(c.t_episode[0]) if t_ep is None else t_ep
+        beat = int(c.beat[0]) if beat is None else beat
+        if not np.all(np.isfinite(x)):
+            x = c.x[0]
+        if self._renderer is None:
+            from .render import SideViewRenderer
+
+            self._renderer = SideViewRenderer(*self._render_size, mode=self.render_mode if self.render_mode == "human"
+                                              else "rgb_array", fps=self.metadata["render_fps"],
+                                              metres_across=self.render_scale, title=self.task.name)
+        t = float(c.t_grid[k])
+        ref = c.x_ref[k]
+        lines = self.task.side_view(t, x, self._u)
+        ghost = self.task.side_view(t, ref, self.task.u_trim)
+        centre = self.task.view_centre(t, ref)
+        hud = {"time_s": t_ep, "wingbeat": beat, "phase": k / c.nodes, "actions": c.a_prev[0],
+               "action_names": self.task.action_names}
+        title = self.task.name + (f"  (slow motion ×{self._slow:g})" if self._slow != 1 else "")
+        return self._renderer.frame(lines, ghost, centre, title, hud)
+
     def render(self):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; set render_mode='rgb_array' or 'human'")
             return None
-        if self._renderer is None:
-            from .render import SideViewRenderer
-
-            self._renderer = SideViewRenderer(mode=self.render_mode, fps=self.metadata["render_fps"],
-                                              metres_across=self.render_scale, title=self.task.name)
-        c = self.core
-        t = float(c.t_abs()[0])
-        x = c.x[0]
-        ref = c.x_ref[c.k[0]]
-        lines = self.task.side_view(t, x, self._u)
-        ghost = self.task.side_view(t, ref, self.task.u_trim)
-        centre = self.task.view_centre(t, ref)
-        text = f"{self.task.name}  wingbeat {int(c.beat[0])}  phase {c.k[0] / c.nodes:.2f}"
-        return self._renderer.frame(lines, ghost, centre, text)
+        if self.render_mode == "rgb_array":
+            return self._draw()
+        frames, self._frames = self._frames, []
+        return frames if self.render_mode == "rgb_array_list" else None
 
     def close(self):
         if self._renderer is not None:

@@ -372,12 +372,11 @@ class FlierCore:
         """
         a = np.clip(a, -1.0, 1.0)
         u = self.u_ref + a * self.a_scale + self.u_offset
-        res = self.task.flier.advance(self.t_grid[self.k], self.x, u, self.h, self.m, wind=self._wind(),
-                                      mods=Mods(self.mass_scale, self.inertia_scale))
+        x_new, ok = self.task.flier.advance_raw(self.t_grid[self.k], self.x, u, self.h, self.m, self._wind(),
+                                                self.mass_scale, self.inertia_scale)
         if self.cfg.turbulence is not None:
             self.turb = self.cfg.turbulence.advance(self.turb, self.dt, noise)
-        ok = np.array(res.ok, dtype=bool)
-        _kernels.post_step(res.x, ok, self.x, self.k, self.beat, self.m, self.nodes, self.x_ref, self.scale,
+        _kernels.post_step(x_new, ok, self.x, self.k, self.beat, self.m, self.nodes, self.x_ref, self.scale,
                            self.env_bound, self.weights, a, self.effort_w, self._x_out, self._obs, self._dev,
                            self._rew, self._term, self.cost, self.effort)
         self.x, self._x_out = self._x_out, self.x

@@ -167,13 +167,17 @@ def _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, pert
 class HawkmothHoverEnv(FlierEnv):
     __doc__ = "Hovering hawkmoth around its Floquet-verified hover cycle.\n" + _COMMON_DOC
     render_scale = 0.16
+    render_slow_motion = 10.0  # a 38 ms wingbeat takes 0.38 s on screen
 
     def __init__(self, render_mode=None, *, decisions_per_wingbeat=4, perturbation=0.5,
                  perturbation_direction="random", gust=None, turbulence=None, randomize=None,
-                 action_fraction=0.05, params=None, trim=None):
+                 action_fraction=0.05, params=None, trim=None,
+                 render_width=600, render_height=400, render_frames_per_decision=1, render_slow_motion=None):
         task, cfg = _task_and_config(params, trim, action_fraction, decisions_per_wingbeat,
                                      perturbation, perturbation_direction, gust, turbulence, randomize)
-        super().__init__(task, cfg, render_mode)
+        super().__init__(task, cfg, render_mode, render_width=render_width, render_height=render_height,
+                         render_frames_per_decision=render_frames_per_decision,
+                         render_slow_motion=render_slow_motion)
 
 
 class HawkmothHoverVectorEnv(FlierVectorEnv):

@@ -49,18 +49,29 @@ d_ac = ¾c − k (hinge line parallel to a straight trailing edge, spec §4.1); 
 I_z = I_x + I_y, products of inertia neglected, D = c̄ d̂ (paper App. D, spec §5.2); σ switch
 impulse-free (spec §2.2).
 
-API: :func:`Z`, :func:`Y`, :func:`ZY`, :func:`f` (harmonic torque), :func:`f_tau` (given torque),
-:func:`f_env` (per-member torques, vertical gust, body mass / pitch inertia perturbations, for the
-environments), :func:`eom_terms` (kernel on generic arithmetic, e.g. Taylor jets) and the exact
-Jacobians :func:`dZdx`, :func:`dYdx`, :func:`dfdx`, all batched over ``x[..., 6]``;
+API: :class:`HawkmothFlier` (the :class:`flapenv.models.protocol.Flier`: ``f``, ``f_and_dfdx``,
+the compiled RK4 ``advance``; inputs (U1, U2), vertical gust, multiplicative mass / inertia
+scales); :func:`Z`, :func:`Y`, :func:`ZY`, :func:`f` (harmonic torque), :func:`f_tau` (given
+torque), :func:`f_env` (legacy environment field: per-member torques, vertical gust, additive
+body mass / pitch inertia changes δ), :func:`eom_terms` (kernel on generic arithmetic, e.g.
+Taylor jets) and the exact Jacobians :func:`dZdx`, :func:`dYdx`, :func:`dfdx`, all batched over
+``x[..., 6]``;
 :func:`eom` (M, rhs); the single-body (servo-driven wing) model of spec §8.5
 (:func:`single_body_f`, :func:`single_body_dfdx`); :func:`torque`; :func:`energy` (T + V);
 :func:`aero_loads`, :func:`generalized_aero_forces`, :func:`section_kinematics`; and the sympy
 objects (:func:`symbolic_derivation`, :func:`symbolic_fields`) for exact Lie brackets. Every
 field function takes ``sigma=`` to freeze the stroke sign (e.g. ±1 for energy checks).
 
-Derivation and code generation run lazily on first use (≈ 1–2 s, once per process and θ-row
-variant); importing this module does not import sympy.
+Evaluation. The numerical functions and :class:`HawkmothFlier` run compiled numba kernels
+(:mod:`flapenv.models._hawkmoth_numba`) on straight-line code generated from the sympy
+derivation and committed (:mod:`flapenv.models._hawkmoth_kernels`; regenerate with
+``python -m flapenv.models._hawkmoth_codegen``, a test fails when it is stale). They need neither
+sympy nor the derivation at run time; numba compiles them once (a few seconds) into its on-disk
+cache (:mod:`flapenv.models._jit`). The lambdified sympy kernel (:class:`_FastKernel`, behind
+:func:`eom_terms`) is the generator's input and, with :mod:`flapenv.models._hawkmoth_oracle`,
+the tests' reference; :func:`eom_terms`, :func:`energy`, the loads and the single-body model
+still evaluate it (derivation and lambdification lazily on first use, ≈ 1–2 s per process).
+Importing this module imports neither sympy nor numba.
 """
 
 from __future__ import annotations
@@ -76,6 +87,7 @@ from scipy.special import beta as _beta_fn
 
 __all__ = [
     "HawkmothParams",
+    "HawkmothFlier",
     "STATE_NAMES",
     "THETA_ROWS",
     "SIGN_MODES",
@@ -429,6 +441,18 @@ class HawkmothParams:
                 vals[f"I_{m}{n}"] = self.I_mn(m, n)
         return vals
 
+    @functools.cached_property
+    def _kernel_data(self):
+        """(θ-row index, sign-mode index, K, C) for the compiled kernels: K the generated
+        constants (``_hawkmoth_kernels.kappa_<row>``), C = [m_b, m_b g, I_yb, ω, n, β_b]."""
+        from . import _hawkmoth_kernels as gen
+
+        vals = self._symbol_values
+        args = [vals[n] for n in getattr(gen, f"KAPPA_ARGS_{self.theta_row}")]
+        K = np.array([float(v) for v in getattr(gen, f"kappa_{self.theta_row}")(*args)])
+        C = np.array([self.m_b, self.m_b * self.g, self.I_yb, self.omega, self.n, self.beta_b])
+        return THETA_ROWS.index(self.theta_row), SIGN_MODES.index(self.sign_mode), K, C
+
 
 def _params(p) -> HawkmothParams:
     if p is None:
@@ -654,23 +678,30 @@ class _FastKernel:
         self._full_fn = None
         pnames = sorted({s.name for cf in kappa for s in cf.free_symbols})
         self._pnames = pnames
-        self._kappa_fn = sp.lambdify([P[n] for n in pnames], list(kappa.keys()), modules="math")
+        self._kappa_exprs = list(kappa.keys())
+        self._kappa_fn = sp.lambdify([P[n] for n in pnames], self._kappa_exprs, modules="math")
         self._cache = {}
 
-    def _lambdify(self, outs):
+    def collected(self, outs):
+        """``outs`` grouped by velocity/σ monomials (fewer array products): the exact form that
+        is lambdified here and printed by :mod:`flapenv.models._hawkmoth_codegen`."""
         sp = symbolic_derivation().sp
         vel = self._atoms[4:]  # w, phi_dot, theta_dot, sigma
 
-        def collect(e):  # group by velocity/sigma monomials: fewer array products
+        def collect(e):
             if not (e.free_symbols & set(vel)):
                 return e
             terms = sp.Poly(e, *vel).terms()
             return sp.Add(*[sp.Mul(*[a**k for a, k in zip(vel, mon)]) * cf for mon, cf in terms])
 
-        outs = [collect(e) for e in outs]
-        return sp.lambdify(self._atoms + self._ks, outs, modules="numpy", cse=_cse)
+        return [collect(e) for e in outs]
 
-    def _build_full(self):
+    def _lambdify(self, outs):
+        sp = symbolic_derivation().sp
+        return sp.lambdify(self._atoms + self._ks, self.collected(outs), modules="numpy", cse=_cse)
+
+    def full_exprs(self):
+        """The folded outputs followed by their derivatives w.r.t. ``deriv_vars`` (blocks)."""
         sp = symbolic_derivation().sp
         sphi, cphi, sth, cth, w, phid, thd, sig = self._atoms
         by_name = {"w": w, "phi_dot": phid, "theta_dot": thd, "sigma": sig}
@@ -685,7 +716,10 @@ class _FastKernel:
         outs = list(self._folded)
         for var in self._deriv_vars:
             outs += [deriv(e, var) for e in self._folded]
-        self._full_fn = self._lambdify(outs)
+        return outs
+
+    def _build_full(self):
+        self._full_fn = self._lambdify(self.full_exprs())
 
     def kappa(self, p: HawkmothParams):
         """Constants K_i for ``p`` (cached per parameter object)."""
@@ -790,73 +824,85 @@ def _state(x):
     return x
 
 
-def _atoms(x, p, sigma):
-    """Kernel atoms from a state batch; σ from ``sigma`` (frozen, dσ/dφ̇ = 0) or ``p.sign_mode``."""
-    phi, th = x[..., 1], x[..., 2] + p.beta_b
-    phid = x[..., 4]
-    if sigma is None:
-        sig, dsig = sign_function(phid, p)
-        if p.sign_mode == "exact":
-            dsig = None  # dσ/dφ̇ = 0 a.e.
-    else:
-        sig = np.broadcast_to(np.asarray(sigma, dtype=float), phid.shape)
-        dsig = None
-    return (np.sin(phi), np.cos(phi), np.sin(th), np.cos(th), x[..., 3], phid, x[..., 5], sig), dsig
-
-
-# Small-matrix arithmetic on lists of batch arrays. Entries that are identically zero come out of
-# the generated kernels as the int 0; these helpers skip them, so structural zeros (the "paper"
-# theta-row, constant entries' derivatives) cost nothing.
-
-
-def _is0(v):
-    return isinstance(v, int) and v == 0
-
-
-def _add(a, b):
-    return b if _is0(a) else a if _is0(b) else a + b
-
-
-def _sub(a, b):
-    return -b if _is0(a) and not _is0(b) else a if _is0(b) else a - b
-
-
-def _mul(a, b):
-    return 0 if _is0(a) or _is0(b) else a * b
-
-
-def _dot(cs, vs):
-    out = 0
-    for c_, v in zip(cs, vs):
-        out = _add(out, _mul(c_, v))
-    return out
-
-
-def _inv3(m):
-    """Entries (row-major) of the inverse of a batch of 3x3 matrices given as 9 entries."""
-    a, b, c, d, e, f_, g, h, i = m
-
-    def det2(p, q, r, s):  # p s - q r
-        return _sub(_mul(p, s), _mul(q, r))
-
-    A, B, C = det2(e, f_, h, i), det2(f_, d, i, g), det2(d, e, g, h)
-    inv_det = 1.0 / _dot((a, b, c), (A, B, C))
-    return [
-        _mul(A, inv_det), _mul(det2(c, b, i, h), inv_det), _mul(det2(b, c, e, f_), inv_det),
-        _mul(B, inv_det), _mul(det2(a, c, g, i), inv_det), _mul(det2(c, a, f_, d), inv_det),
-        _mul(C, inv_det), _mul(det2(b, a, h, g), inv_det), _mul(det2(a, b, d, e), inv_det),
-    ]
-
-
-def _matvec(Mi, v):
-    return [_dot(Mi[3 * r: 3 * r + 3], v) for r in range(3)]
-
-
 def _stack(parts, shape):
     out = np.empty(shape + (len(parts),))
     for j, v in enumerate(parts):
         out[..., j] = v
     return out
+
+
+# The compiled kernels (flapenv.models._hawkmoth_numba, on the generated _hawkmoth_kernels) are
+# imported on first use: importing this module imports neither numba nor sympy.
+_NB = None
+
+
+def _nb():
+    global _NB
+    if _NB is None:
+        from . import _hawkmoth_numba
+
+        _NB = _hawkmoth_numba
+    return _NB
+
+
+#: Columns of the per-member input array of the compiled field / Jacobian kernels.
+_IN_COLS = ("t", "U1", "U2", "w_gust", "d_mass", "d_inertia", "sigma")
+_IN_INDEX = {k: j for j, k in enumerate(_IN_COLS)}
+
+
+def _batch(x, **cols):
+    """Batch shape, states (N, 6) and the per-member inputs (N, 7) for the compiled kernels.
+
+    ``cols``: values (broadcastable to the batch) for the columns of :data:`_IN_COLS`; missing or
+    None → 0 (σ is only read when frozen).
+    """
+    shape = x.shape[:-1]
+    vals = []
+    for k, v in cols.items():
+        if v is None:
+            continue
+        s_ = np.shape(v)
+        if s_ != shape and s_ != ():
+            shape = np.broadcast_shapes(shape, s_)
+        vals.append((_IN_INDEX[k], v))
+    n = math.prod(shape)
+    X = x if x.shape[:-1] == shape else np.broadcast_to(x, shape + (6,))
+    X = np.ascontiguousarray(X, dtype=float).reshape(n, 6)
+    IN = np.zeros((n, len(_IN_COLS)))
+    view = IN.reshape(shape + (len(_IN_COLS),))
+    for j, v in vals:
+        view[..., j] = v
+    return shape, X, IN
+
+
+def _sign_mode(p, sigma):
+    """Kernel sign mode: 0 smooth, 1 exact, 2 frozen σ (from ``sigma``)."""
+    return p._kernel_data[1] if sigma is None else 2
+
+
+def _values_call(p, x, sigma):
+    row, mode, K, C = p._kernel_data
+    shape, X, IN = _batch(x, sigma=sigma)
+    out = np.empty((X.shape[0], 12))
+    _nb().values_batch(row, _sign_mode(p, sigma), X, IN, C, K, out)
+    return shape, out
+
+
+def _field_call(p, x, sigma=None, **cols):
+    row, mode, K, C = p._kernel_data
+    shape, X, IN = _batch(x, sigma=sigma, **cols)
+    out = np.empty((X.shape[0], 6))
+    _nb().field_batch(row, _sign_mode(p, sigma), X, IN, C, K, out)
+    return out.reshape(shape + (6,))
+
+
+def _jac_call(p, x, sigma, part, froute=0, **cols):
+    row, mode, K, C = p._kernel_data
+    shape, X, IN = _batch(x, sigma=sigma, **cols)
+    n = X.shape[0]
+    J, F, Yv = np.empty((n, 6, 6)), np.empty((n, 6)), np.empty((n, 6))
+    _nb().jac_batch(row, _sign_mode(p, sigma), X, IN, C, K, part, froute, J, F, Yv)
+    return J.reshape(shape + (6, 6)), F.reshape(shape + (6,)), Yv.reshape(shape + (6,))
 
 
 def ZY(x, p=None, sigma=None):
@@ -873,14 +919,12 @@ def ZY(x, p=None, sigma=None):
     """
     p = _params(p)
     x = _state(x)
-    at, _ = _atoms(x, p, sigma)
-    out = _eom_kernel(p.theta_row).values(p, *at)
-    Mi = _inv3(out[:9])
-    acc = _matvec(Mi, out[9:12])
-    shape = x.shape[:-1]
-    Zv = _stack([x[..., 3], x[..., 4], x[..., 5]] + acc, shape)
-    Yv = _stack([0.0, 0.0, 0.0, Mi[1], Mi[4], Mi[7]], shape)
-    return Zv, Yv
+    row, mode, K, C = p._kernel_data
+    shape, X, IN = _batch(x, sigma=sigma)
+    n = X.shape[0]
+    Zv, Yv = np.empty((n, 6)), np.empty((n, 6))
+    _nb().zy_batch(row, _sign_mode(p, sigma), X, IN, C, K, Zv, Yv)
+    return Zv.reshape(shape + (6,)), Yv.reshape(shape + (6,))
 
 
 def Z(x, p=None, sigma=None):
@@ -906,14 +950,8 @@ def _U(p, U):
 def f_tau(x, tau, p=None, sigma=None):
     """ẋ = Z(x) + Y(x) τ for a given flap torque τ [N m] (broadcastable to x.shape[:-1])."""
     p = _params(p)
-    x = _state(x)
-    at, _ = _atoms(x, p, sigma)
-    out = _eom_kernel(p.theta_row).values(p, *at)
-    tau = np.asarray(tau, dtype=float)
-    # one solve: q_ddot = M^-1 (rhs + e_phi tau)
-    acc = _matvec(_inv3(out[:9]), [out[9], out[10] + tau, out[11]])
-    shape = np.broadcast_shapes(x.shape[:-1], tau.shape)
-    return _stack([x[..., 3], x[..., 4], x[..., 5]] + acc, shape)
+    # one solve, q_ddot = M^-1 (rhs + e_phi tau); tau = U1 cos(0) + U2 sin(0) = U1 exactly
+    return _field_call(p, _state(x), sigma, U1=tau)
 
 
 def f(t, x, p=None, U=None, sigma=None):
@@ -933,7 +971,7 @@ def f(t, x, p=None, U=None, sigma=None):
     """
     p = _params(p)
     U1, U2 = _U(p, U)
-    return f_tau(x, torque(t, U1, U2, p.omega), p, sigma)
+    return _field_call(p, _state(x), sigma, t=t, U1=U1, U2=U2)
 
 
 def _per_member(v, shape, name):
@@ -954,6 +992,10 @@ def f_env(t, x, p=None, U1=None, U2=0.0, w_gust=None, mass_scale=None, inertia_s
     """Vector field for the environments: :func:`f` with a vertical gust and per-member mass and
     pitch-inertia perturbations, all batched.
 
+    Legacy name: new code uses :class:`HawkmothFlier` (``f``/``advance`` with ``wind`` and
+    ``mods``, where mass and inertia are **multiplicative** scales s = 1 + δ). Same compiled
+    kernel as :func:`f` and :class:`HawkmothFlier`.
+
     Parameters
     ----------
     t : float or array_like
@@ -970,10 +1012,12 @@ def f_env(t, x, p=None, U1=None, U2=0.0, w_gust=None, mass_scale=None, inertia_s
         row ż = w see the inertial w. This is exact for this model: w enters the right-hand side
         only through Q_aero (f_c and Q_grav are w-free; M depends on q and σ only).
     mass_scale : float or array_like or None
-        Relative body-mass change δ_m: m_b → m_b (1 + δ_m) (wing mass unchanged), i.e.
-        M11 = m_v + δ_m m_b and the weight m_v g + δ_m m_b g — the only places m_v enters.
+        Relative body-mass change δ_m (legacy meaning, not a scale): m_b → m_b (1 + δ_m) (wing
+        mass unchanged), i.e. M11 = m_v + δ_m m_b and the weight m_v g + δ_m m_b g — the only
+        places m_v enters.
     inertia_scale : float or array_like or None
-        Relative body pitch-inertia change δ_I: I_yb → I_yb (1 + δ_I) (enters M33 only).
+        Relative body pitch-inertia change δ_I (legacy meaning): I_yb → I_yb (1 + δ_I) (enters
+        M33 only).
 
     Returns
     -------
@@ -986,24 +1030,9 @@ def f_env(t, x, p=None, U1=None, U2=0.0, w_gust=None, mass_scale=None, inertia_s
     wg = _per_member(w_gust, shape, "w_gust")
     dm = _per_member(mass_scale, shape, "mass_scale")
     dI = _per_member(inertia_scale, shape, "inertia_scale")
-    if wg is not None and np.any(wg != 0.0):
-        xa = x.copy()
-        xa[..., 3] = x[..., 3] - wg  # air-relative heave velocity, for the kernel only
-    else:
-        xa = x
-    at, _ = _atoms(xa, p, None)
-    out = list(_eom_kernel(p.theta_row).values(p, *at))
-    if dm is not None:
-        out[0] = out[0] + dm * p.m_b  # M11 = m_v
-        out[9] = out[9] + dm * (p.m_b * p.g)  # weight in the z-equation
-    if dI is not None:
-        out[8] = out[8] + dI * p.I_yb  # M33 ∋ I_yb (both θ-row variants)
     if U1 is None:
         U1 = p.U_dagger
-    tau = torque(t, np.asarray(U1, dtype=float), np.asarray(U2, dtype=float), p.omega)
-    acc = _matvec(_inv3(out[:9]), [out[9], out[10] + tau, out[11]])
-    bshape = np.broadcast_shapes(shape, np.shape(tau), *(np.shape(v) for v in (dm, dI) if v is not None))
-    return _stack([x[..., 3], x[..., 4], x[..., 5]] + acc, bshape)
+    return _field_call(p, x, None, t=t, U1=U1, U2=U2, w_gust=wg, d_mass=dm, d_inertia=dI)
 
 
 def eom_terms(p, sphi, cphi, sth, cth, w, phi_dot, theta_dot, sigma, derivatives=False):
@@ -1036,103 +1065,231 @@ def eom_terms(p, sphi, cphi, sth, cth, w, phi_dot, theta_dot, sigma, derivatives
     return list(k.full(p, *args) if derivatives else k.values(p, *args))
 
 
-def _jacobian_blocks(x, p, sigma, with_values=False):
-    """R (3, 10, ...): R[:, :5] = ∂(Z rows 3–5)/∂(φ, θ, w, φ̇, θ̇), R[:, 5:] the same for Y
-    (the z column and the kinematic rows are trivial). ``with_values``: also the acceleration
-    part of Z and of Y (lists of 3) from the same kernel call."""
-    p = _params(p)
-    x = _state(x)
-    at, dsig = _atoms(x, p, sigma)
-    out = _eom_kernel(p.theta_row).full(p, *at)
-    Mi = _inv3(out[:9])
-    acc = _matvec(Mi, out[9:12])
-    yv = [Mi[1], Mi[4], Mi[7]]
-    # Per variable: d(M^-1 b) = M^-1 (db - dM a),  d(M^-1 e_phi) = M^-1 (-dM y).
-    g_a, g_y = {}, {}
-    for k, var in enumerate(_JAC_VARS):
-        blk = out[12 * (k + 1): 12 * (k + 2)]
-        dm, db = blk[:9], blk[9:]
-        g_a[var] = [_sub(db[r], _dot(dm[3 * r: 3 * r + 3], acc)) for r in range(3)]
-        g_y[var] = [_sub(0, _dot(dm[3 * r: 3 * r + 3], yv)) for r in range(3)]
-    if dsig is not None:  # chain rule through sigma(phi_dot)
-        for g in (g_a, g_y):
-            g["phi_dot"] = [_add(a, _mul(s_, dsig)) for a, s_ in zip(g["phi_dot"], g["sigma"])]
-    shape = x.shape[:-1]
-    # Components-first layout: contiguous rows, one einsum for M^-1 [g_a | g_y].
-    G = np.zeros((3, 10) + shape)
-    for c_, var in enumerate(_JAC_VARS[:5]):
-        for r in range(3):
-            for off, g in ((0, g_a), (5, g_y)):
-                if not _is0(g[var][r]):
-                    G[r, c_ + off] = g[var][r]
-    Mi_arr = np.empty((3, 3) + shape)
-    for i, v in enumerate(Mi):
-        Mi_arr[i // 3, i % 3] = v
-    R = np.einsum("ik...,kc...->ic...", Mi_arr, G)
-    return (R, acc, yv) if with_values else R
-
-
-def _jac_from_blocks(R, kinematic, tau=None, part=None):
-    """Assemble a (..., 6, 6) Jacobian from :func:`_jacobian_blocks` output."""
-    shape = R.shape[2:]
-    J = np.zeros(shape + (6, 6))
-    if kinematic:
-        J[..., 0, 3] = J[..., 1, 4] = J[..., 2, 5] = 1.0
-    if part == "Z":
-        low = R[:, :5]
-    elif part == "Y":
-        low = R[:, 5:]
-    else:
-        low = R[:, :5] + R[:, 5:] * tau
-    J[..., 3:, 1:] = np.moveaxis(low, (0, 1), (-2, -1))
-    return J
-
-
 def dZdx(x, p=None, sigma=None):
     """Exact Jacobian ∂Z/∂x, shape (..., 6, 6), J[..., i, j] = ∂Z_i/∂x_j (through σ(φ̇) too,
     unless ``sigma`` is frozen; with ``sign_mode='exact'`` dσ/dφ̇ = 0 a.e.)."""
-    return _jac_from_blocks(_jacobian_blocks(x, p, sigma), True, part="Z")
+    return _jac_call(_params(p), _state(x), sigma, 1)[0]
 
 
 def dYdx(x, p=None, sigma=None):
     """Exact Jacobian ∂Y/∂x, shape (..., 6, 6)."""
-    return _jac_from_blocks(_jacobian_blocks(x, p, sigma), False, part="Y")
+    return _jac_call(_params(p), _state(x), sigma, 2)[0]
 
 
 def dfdx(t, x, p=None, U=None, sigma=None):
     """Exact Jacobian of :func:`f`: ∂Z/∂x + ∂Y/∂x τ(t), shape (..., 6, 6)."""
     p = _params(p)
     U1, U2 = _U(p, U)
-    R = _jacobian_blocks(x, p, sigma)
-    tau = torque(t, U1, U2, p.omega)
-    shape = np.broadcast_shapes(R.shape[2:], np.shape(tau))
-    return _jac_from_blocks(np.broadcast_to(R, (3, 10) + shape), True, tau=np.broadcast_to(tau, shape))
+    return _jac_call(p, _state(x), sigma, 0, t=t, U1=U1, U2=U2)[0]
 
 
 def f_dfdx(t, x, p=None, U=None, sigma=None):
     """:func:`f`, :func:`dfdx` and :func:`Y` from one kernel evaluation (e.g. for adaptive
-    integration of the variational equations). Returns (f (..., 6), J (..., 6, 6), Y (..., 6))."""
+    integration of the variational equations). Returns (f (..., 6), J (..., 6, 6), Y (..., 6));
+    here f is evaluated as Z + Y τ (equal to :func:`f` to rounding)."""
     p = _params(p)
-    x = _state(x)
     U1, U2 = _U(p, U)
-    R, acc, yv = _jacobian_blocks(x, p, sigma, with_values=True)
-    tau = torque(t, U1, U2, p.omega)
-    shape = np.broadcast_shapes(R.shape[2:], np.shape(tau))
-    tau_b = np.broadcast_to(tau, shape)
-    J = _jac_from_blocks(np.broadcast_to(R, (3, 10) + shape), True, tau=tau_b)
-    fx = _stack([x[..., 3], x[..., 4], x[..., 5]] + [_add(a, _mul(y_, tau)) for a, y_ in zip(acc, yv)], shape)
-    Yx = _stack([0.0, 0.0, 0.0] + list(yv), shape)
-    return fx, J, Yx
+    J, F, Yv = _jac_call(p, _state(x), sigma, 0, t=t, U1=U1, U2=U2)
+    return F, J, Yv
 
 
 def eom(x, p=None, sigma=None):
     """Inertia matrix M (..., 3, 3) and right-hand side rhs (..., 3) of M q̈ = rhs + e_φ τ."""
     p = _params(p)
-    x = _state(x)
-    at, _ = _atoms(x, p, sigma)
-    out = _eom_kernel(p.theta_row).values(p, *at)
-    shape = x.shape[:-1]
-    return _stack(out[:9], shape).reshape(shape + (3, 3)), _stack(out[9:12], shape)
+    shape, out = _values_call(p, _state(x), sigma)
+    return out[:, :9].reshape(shape + (3, 3)), np.ascontiguousarray(out[:, 9:]).reshape(shape + (3,))
+
+
+# ---------------------------------------------------------------------------------------------
+# The flier protocol (flapenv.models.protocol)
+# ---------------------------------------------------------------------------------------------
+
+
+def _finite_input(name, v, tail=()):
+    """``v`` as a float array (or a finite Python float), finite, last axis ``tail[0]`` if given."""
+    if not tail and isinstance(v, (float, int)) and not isinstance(v, bool):
+        if not math.isfinite(v):
+            raise ValueError(f"{name} must be finite")
+        return float(v)
+    a = np.asarray(v, dtype=float)
+    if tail and (a.ndim == 0 or a.shape[-1] != tail[0]):
+        raise ValueError(f"{name} must have shape (..., {tail[0]}) = {tail[1]}, got {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} must be finite")
+    return a
+
+
+class HawkmothFlier:
+    """The three-DOF hawkmoth as a :class:`flapenv.models.protocol.Flier` (compiled kernels).
+
+    States :data:`STATE_NAMES` ``[z, φ, θ, w, φ̇, θ̇]``; inputs ``u = (U1, U2)`` [N m], the
+    amplitudes of the flap torque τ = U1 cos ωt + U2 sin ωt; ``u_nominal = (U†, 0)``.
+    ``wind[..., 1]`` is the vertical gust [m/s, positive down]: the aerodynamics sees the
+    air-relative heave velocity w − w_gust, inertia, gravity and ż = w the inertial w (see
+    :func:`f_env`). The forward component ``wind[..., 0]`` is ignored: the model restrains forward
+    motion. ``mods``: multiplicative body-mass and pitch-inertia scales
+    (:class:`~flapenv.models.protocol.Mods`; m_b → s m_b with the wing mass unchanged, i.e.
+    M11 += (s − 1) m_b and the weight += (s − 1) m_b g; I_yb → s I_yb, M33 += (s − 1) I_yb),
+    broadcast to the flattened batch (N,).
+
+    Parameters
+    ----------
+    params : HawkmothParams or None
+        None → the defaults (the paper's values).
+    """
+
+    name = "hawkmoth"
+    state_names = STATE_NAMES
+    input_names = ("U1", "U2")
+
+    def __init__(self, params: Optional[HawkmothParams] = None):
+        self.params = _params(params)
+
+    def __repr__(self):
+        return f"HawkmothFlier(theta_row={self.params.theta_row!r}, sign_mode={self.params.sign_mode!r})"
+
+    @property
+    def period(self) -> float:
+        """Flapping period T [s]."""
+        return self.params.period
+
+    @property
+    def u_nominal(self) -> np.ndarray:
+        """(U†, 0) [N m]: the reference torque of the paper (§4.1)."""
+        return np.array([self.params.U_dagger, 0.0])
+
+    def _cols(self, t, x, u, wind, mods):
+        from .protocol import as_mods, check_state
+
+        x = check_state(x, 6, STATE_NAMES)
+        t = _finite_input("t", t)
+        u = self.u_nominal if u is None else _finite_input("u", u, (2, "(U1, U2) [N m]"))
+        shape = x.shape[:-1]
+        for name, s_ in (("t", np.shape(t)), ("u", u.shape[:-1])):
+            if s_ == shape or s_ == ():
+                continue
+            try:
+                shape = np.broadcast_shapes(shape, s_)
+            except ValueError:
+                raise ValueError(f"{name} must broadcast to the batch shape {shape}, got shape {s_}") from None
+        cols = {"t": t, "U1": u[..., 0], "U2": u[..., 1]}
+        if wind is not None:
+            wind = _finite_input("wind", wind, (2, "(forward, down) [m/s]"))
+            if wind.shape[:-1] not in (shape, ()):
+                try:
+                    shape = np.broadcast_shapes(shape, wind.shape[:-1])
+                except ValueError:
+                    raise ValueError(f"wind must broadcast to the batch shape {shape}, got shape {wind.shape}") from None
+            cols["w_gust"] = wind[..., 1]
+        if mods is not None:
+            n = math.prod(shape)
+            ms, is_ = as_mods(mods, n)
+            cols["d_mass"] = (ms - 1.0).reshape(shape)
+            cols["d_inertia"] = (is_ - 1.0).reshape(shape)
+        return x, cols
+
+    def f(self, t, x, u=None, *, wind=None, mods=None) -> np.ndarray:
+        """dx/dt, shape ``(..., 6)``; ``u=None`` → :attr:`u_nominal`.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time [s], broadcastable to the batch.
+        x : array_like, shape (..., 6)
+        u : array_like (..., 2) or None
+        wind : array_like (..., 2) or None
+            (forward, down) air velocity [m/s]; only the vertical gust ``wind[..., 1]`` acts.
+        mods : Mods, dict or None
+        """
+        x, cols = self._cols(t, x, u, wind, mods)
+        return _field_call(self.params, x, None, **cols)
+
+    def f_and_dfdx(self, t, x, u=None, *, wind=None, mods=None):
+        """(dx/dt (..., 6), ∂f/∂x (..., 6, 6)) from one kernel evaluation; dx/dt equals
+        :meth:`f` to rounding (the derivative kernel has its own common subexpressions), the
+        Jacobian is exact (with the chain rule through σ(φ̇) for the smooth sign)."""
+        x, cols = self._cols(t, x, u, wind, mods)
+        J, F, _ = _jac_call(self.params, x, None, 0, froute=1, **cols)
+        return F, J
+
+    def dfdx(self, t, x, u=None, *, wind=None, mods=None) -> np.ndarray:
+        """∂f/∂x, shape (..., 6, 6) (see :meth:`f_and_dfdx`)."""
+        return self.f_and_dfdx(t, x, u, wind=wind, mods=mods)[1]
+
+    def advance(self, t0, x, u, h: float, n_steps: int, *, wind=None, mods=None):
+        """``n_steps`` classical RK4 steps of size ``h`` [s], compiled, per member.
+
+        Parameters
+        ----------
+        t0 : float or array_like (N,)
+            Start times [s].
+        x : array_like (N, 6)
+            Start states.
+        u : array_like (N, 2) or (2,) or None
+            Torque amplitudes (U1, U2) [N m], held over the steps; None → :attr:`u_nominal`.
+        h : float
+            Step size [s], finite and > 0.
+        n_steps : int
+            Number of steps, >= 0.
+        wind : array_like (N, 2), (N, n_steps, 2) or None
+            Air velocity held, or per step (the caller samples it, e.g. at the step midpoints);
+            the vertical component [..., 1] is the gust (positive down).
+        mods : Mods, dict or None
+
+        Returns
+        -------
+        AdvanceResult
+            ``x`` (N, 6) after the steps and ``ok`` (N,): False where the state turned
+            non-finite (that member is frozen at its last finite state). Never raises for a
+            diverging member.
+        """
+        from .protocol import AdvanceResult, as_mods, batch_inputs, check_state, rk4_advance_wind
+
+        x = check_state(x, 6, STATE_NAMES)
+        if x.ndim != 2:
+            raise ValueError(f"x must have shape (N, 6) = {list(STATE_NAMES)}, got {x.shape}")
+        n = x.shape[0]
+        if isinstance(n_steps, bool) or not isinstance(n_steps, numbers.Integral) or n_steps < 0:
+            raise ValueError(f"n_steps must be an integer >= 0, got {n_steps!r}")
+        n_steps = int(n_steps)
+        if isinstance(h, bool) or not isinstance(h, numbers.Real) or not (math.isfinite(h) and h > 0):
+            raise ValueError(f"h must be a finite step size > 0 [s], got {h!r}")
+        t0a = _finite_input("t0", t0)
+        try:
+            t0 = np.ascontiguousarray(np.broadcast_to(t0a, (n,)))
+        except ValueError:
+            raise ValueError(f"t0 must broadcast to ({n},), got shape {np.shape(t0a)}") from None
+        u = batch_inputs("u", self.u_nominal if u is None else _finite_input("u", u), n, 2)
+        w = rk4_advance_wind(wind, n, n_steps)
+        if not np.all(np.isfinite(w)):
+            raise ValueError("wind must be finite")
+        ms, is_ = as_mods(mods, n)
+        row, mode, K, C = self.params._kernel_data
+        xo = np.empty((n, 6))
+        ok = np.empty(n, dtype=np.bool_)
+        _nb().advance_batch(row, mode, np.ascontiguousarray(x), t0, u, float(h), n_steps, w,
+                            ms - 1.0, is_ - 1.0, C, K, xo, ok)
+        return AdvanceResult(x=xo, ok=ok)
+
+    def advance_raw(self, t0, x, u, h, n_steps, wind, mass_scale, inertia_scale):
+        """:meth:`advance` without argument checks, for the environments' hot loop: ``t0`` (N,),
+        ``x`` (N, 6), ``u`` (N, 2), ``mass_scale``, ``inertia_scale`` (N,), ``wind``
+        (N, n_steps, 2) or None, all float64 and C-contiguous; returns ``(x, ok)``."""
+        n = x.shape[0]
+        if wind is None:
+            wind = self._zero_wind(n, n_steps)
+        row, mode, K, C = self.params._kernel_data
+        xo = np.empty((n, 6))
+        ok = np.empty(n, dtype=np.bool_)
+        _nb().advance_batch(row, mode, x, t0, u, h, n_steps, wind, mass_scale - 1.0, inertia_scale - 1.0, C, K,
+                            xo, ok)
+        return xo, ok
+
+    def _zero_wind(self, n, n_steps):
+        z = getattr(self, "_zw", None)
+        if z is None or z.shape != (n, n_steps, 2):
+            z = self._zw = np.zeros((n, n_steps, 2))
+        return z
 
 
 def _sym_args(x, p, sigma):

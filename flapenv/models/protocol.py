@@ -126,6 +126,11 @@ class Flier(Protocol):
         ``x`` (N, n) with inputs ``u`` (N, n_u) held; ``wind`` (N, 2) held or (N, n_steps, 2)
         per step (evaluated at each step's midpoint), or None."""
 
+    def advance_raw(self, t0, x, u, h: float, n_steps: int, wind, mass_scale, inertia_scale):
+        """:meth:`advance` without argument checks (the environments' hot loop): every array
+        float64 and C-contiguous, ``t0`` (N,), ``x`` (N, n), ``u`` (N, n_u), ``wind``
+        (N, n_steps, 2) or None, ``mass_scale``/``inertia_scale`` (N,); returns ``(x, ok)``."""
+
 
 def check_state(x, n: int, names) -> np.ndarray:
     """x as a float array (..., n) or a ValueError naming the layout."""
