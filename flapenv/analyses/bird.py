@@ -558,8 +558,11 @@ def bird_trim_cycle(params: Optional[BirdParams] = None, n_steps: int = 160, *,
     if not res.success:
         raise RuntimeError(f"bird level-flight trim did not converge: {res.message}")
     p = res.params
+    from flapenv.trim import params_record
+
     meta = {
         "source": "flapenv.analyses.bird.bird_trim_cycle (level flight, paper eqs. 23-24)",
+        "params": params_record(p),  # the solved amplitude included (flapenv.analyses.trim.trim_key)
         "A_sx_deg": res.A_sx_deg, "mean_W_ff": res.mean_W_ff,
         "mean_U_ff": res.summary["mean_U_ff"], "SM": p.SM, "r_sh_z": p.r_sh_z,
         "circulation": p.aero.circulation, "jacobian": p.aero.jacobian, "tol": tol,

@@ -15,18 +15,26 @@ Uniform interface for generic analysis code: ``vector_field(t, x, p)`` and ``jac
 with ``p`` a :class:`BirdParams`, a :class:`BirdModel` or None (bound methods ``model.f`` and
 ``model.dfdx`` accept and ignore ``p``).
 
-Performance model: everything that depends only on time and gait (geometry at t and t - delta_kin,
-kinematic velocity, influence matrices, the factorised lifting-line solve) is a cached *frame*
-per float time (shared by all parameter sets with the same gait/wing/discretisation); the state
-part is one vectorised kernel over states (..., 4). ``model.prefetch(times)`` builds the frames
-of a known time grid in one vectorised pass (~7x cheaper per instant than on demand), and
-``model.f_and_dfdx`` returns both from one kernel call (variational equations).
+Environments and controllers use :class:`BirdFlier`, the :class:`~flapenv.models.protocol.Flier`
+with per-member inputs u = (A_sx [rad], r_sh_z [m]), wind and mass/inertia scales, and the
+fixed-step RK4 loop in compiled code:
+
+>>> from flapenv.models.bird import BirdFlier
+>>> bird = BirdFlier()                                  # grid of 160 RK4 steps per period
+>>> res = bird.advance([0.0], [[16.0, 0.5, 0.1, 0.01]], bird.u_nominal, bird.grid_step, 80)
+
+One physics: every load evaluation (both classes) runs in the compiled per-member kernel of
+:mod:`.kernel` (numba; rotation of the tabulated wing shape by the member's flapping angle,
+mirror-folded 8x8 lifting-line solve, loads, exact forward-mode derivatives, rigid-body field,
+RK4). What depends only on time and gait is tabulated with numpy (:mod:`.tables`): per exact
+float time for the analyses (``model.prefetch(times)`` builds a known grid in one vectorised
+pass), by grid index for the environments (:meth:`BirdFlier.set_grid`).
 
 Modules: :mod:`.params` (frozen parameter dataclasses), :mod:`.kinematics` (joint laws, bones,
 feathers, edges), :mod:`.lifting_line` (resampling, smoothing, quarter-chord line, merging),
-:mod:`.aero` (frames, circulation, loads kernel), :mod:`.model` (public model),
-:mod:`.actuated` (batched vector field with per-member flapping amplitude, shoulder offset, wind,
-mass and inertia scales: :class:`ActuatedBird`, :func:`f_actuated`).
+:mod:`.tables` (shape tables), :mod:`.kernel` (compiled physics), :mod:`.aero` (numpy geometry
+frames of the full merged line, for plotting and diagnostics), :mod:`.model`
+(:class:`BirdModel`), :mod:`.actuated` (:class:`BirdFlier`).
 """
 
 from .params import (
@@ -51,11 +59,12 @@ from .model import (
     vector_field,
     wing_to_body,
 )
-from .actuated import ActuatedBird, body_wind, f_actuated
+from .actuated import ActuatedBird, BirdFlier, body_wind
 
 __all__ = [
     "ActuatedBird",
     "AeroParams",
+    "BirdFlier",
     "BirdGeometry",
     "BirdModel",
     "BirdParams",
@@ -68,7 +77,6 @@ __all__ = [
     "JointLaw",
     "WingParams",
     "body_wind",
-    "f_actuated",
     "fixed_frame_velocities",
     "get_model",
     "jacobian",

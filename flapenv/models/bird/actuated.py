@@ -1,769 +1,288 @@
-"""Batched, per-member-actuated bird vector field (flapping amplitude, wing-root position, wind,
-mass and inertia scales), for flying many birds with different actions in one numpy call.
+"""The bird as a :class:`~flapenv.models.protocol.Flier`: per-member flapping amplitude and
+shoulder offset (the inputs), wind and mass/inertia scales, batched, with the environments'
+fixed-step RK4 loop in compiled code.
 
-Physics is exactly that of :class:`~flapenv.models.bird.model.BirdModel` (spec
-``shared/spec/bird-model.md`` §2-§9); only the bookkeeping differs, so that the shoulder flapping
-amplitude ``A_sx`` and the shoulder offset ``r_sh_z`` can differ per member:
+Physics: the compiled kernel of :mod:`.kernel` (the same one :class:`BirdModel` runs) on the
+shape tables of :mod:`.tables`. Inputs ``u = (A_sx, r_sh_z)``: the shoulder flapping amplitude
+A_sx [rad] (in (0, pi/2); the paper's degree values only in the docs and
+:meth:`BirdParams.with_amplitude`) and the shoulder z_w offset from the CG r_sh_z [m] (z_w
+points backward: negative = shoulder ahead of the CG; |r_sh_z| <= 0.2).
 
-* **Shape/rotation split (spec §4.3).** Every wing point is R1 = Rx(shoulder_x) Rz(shoulder_z)
-  Ry(shoulder_y) applied to a vector built from the elbow/wrist angles only, and the resampling,
-  smoothing and quarter-chord construction of §6.1-§6.3 commute with rotations. The right-wing
-  lifting line, chord directions, normals and line directions at t are therefore
-  ``Rx(sx(t)) Rz(sz) S(t)``, with S(t) the construction for a gait whose shoulder_x and
-  shoulder_z laws are zero (sweep kept), cached per time (*shape tables*, at t and at the
-  kinematic-difference time t_o = t - delta_kin). The amplitude only enters
-  sz = shoulder_z(t; A_sx), and Rz(sz) is linear in (1, cos sz, sin sz), so for one t the geometry
-  of any number of amplitudes is one (3 P, 3) x (3, G) matrix product.
-  ``tests/test_bird_actuated.py`` checks the claim against full rebuilds. Exceptions, at
-  round-off level only: decisions at exact ties (nearest-vertex choice of §6.2, the smoothing
-  trigger of §6.1 at its switching instant) and the 1e-20 added to the chord vector of §6.3,
-  which matters only at the tip point (a junction, never a centre).
-* **Mirror symmetry (spec §6.4).** For longitudinal states the merged line, the flow and hence
-  the circulation are symmetric (Gamma_i = Gamma_{15-i}; the shed strength at the body mid point
-  is 0), so the 16x16 system of §8 is solved as the equivalent 8x8 system of the right wing with
-  the mirrored trailing vortices folded in, and the totals are twice the right-wing sums
-  (F_xw = 0). Identical to the full system up to round-off.
-* **Per-member circulation solve.** The influence matrix of the (x_w, y_w) projection changes
-  with the amplitude (the two wings' relative position does), so it is built and LU-factorised
-  per *geometry* = distinct (t, A_sx) pair. Members sharing a pair share the factorisation
-  (``dedupe``), and the last few geometries are memoised, so the two middle RK4 stages (same t)
-  and the last stage / next first stage share one. The batched LU (no pivoting, batch axis last)
-  is checked against ``np.linalg.solve``; geometries with a small or non-finite pivot are
-  re-solved with LAPACK.
-* **r_sh_z** enters only the lever arms and the Omega x r velocity (per member, cheap).
-* **Wind** (inertial, W_x forward-horizontal, W_z down [m/s], uniform around the bird). The loads
-  depend on the air velocity relative to the body. The body axes (spec §2: x' forward, z' down)
-  pitched nose-up by theta are, in inertial (x forward, z down) components,
-  x' = (cos th, -sin th), z' = (sin th, cos th) (consistent with
-  :func:`~flapenv.models.bird.model.fixed_frame_velocities`, U_ff = u cos th + w sin th), so the
-  wind in body axes is W_x' = W . x' = W_x cos th - W_z sin th, W_z' = W . z' =
-  W_x sin th + W_z cos th, and the loads are those at (u - W_x', w - W_z', q). The state (u, w)
-  stays the *inertial* velocity in body axes, so the equations of motion of §3 are unchanged (a
-  spatially uniform wind, steady or not, adds no other term).
-* **mass_scale, inertia_scale** multiply m and I_yy (m_eff = m * mass_scale; pass 1 + delta for
-  a relative randomisation). They scale only the aerodynamic accelerations F/m and M/I_yy;
-  gravity and the kinematic terms do not change.
+Time grid. The environments step on a uniform grid t_j = t0 + j h (``n_grid`` steps per period,
+h = T / n_grid); an RK4 step also needs the half steps, so :meth:`BirdFlier.set_grid` tabulates
+the shape at t0 + i h/2, i = 0..2 n_grid - 1, once, and a member at grid index k uses the slots
+2k, 2k+1, 2k+1, 2k+2 (mod 2 n_grid) — by index, never by float time. :meth:`BirdFlier.advance`
+maps its start times to grid indices (round((t - t0)/(h/2)), accepted within 1e-7 of a half
+step, i.e. float round-off of any grid arithmetic) and falls back to a float-time-keyed table
+cache for off-grid times or another step size; :meth:`BirdFlier.f` does the same per time.
 
-Only the direct (converged) circulation mode of :class:`~flapenv.models.bird.params.AeroParams`
-is implemented (the parity iteration exists for validation against the authors' code).
-
-Units: ``A_sx`` in **degrees** (as :meth:`BirdParams.with_amplitude`), ``r_sh_z`` [m] (z_w points
-backward: negative = shoulder ahead of the CG), wind [m/s], t [s].
-
-Performance notes (``tests/benchmarks/test_bird_actuated_bench.py`` prints timings and a
-per-stage profile). For N members at one t with distinct amplitudes the geometry (rotation,
-8x8 folded Biot-Savart pairs, assembly, LU) costs about twice the state part, and both scale
-linearly in N; an RK4 step needs two geometries for its four evaluations (memo). All
-batch-sized intermediates live in preallocated work buffers: fresh multi-100-kB numpy
-temporaries are returned to the OS by glibc on free and page-faulted back on the next call,
-which made the same arithmetic ~8x slower on this machine. Shape tables are built once per
-distinct float time (``prefetch`` a grid; a long simulation should pass phase times reduced on a
-fixed grid, e.g. ``(k % 320) * T / 320``, so that keys repeat).
-
-[CHOICE] No amplitude-interpolation mode: interpolating precomputed solution operators in A_sx
-would remove only the geometry part, i.e. at best ~2x per evaluation (~1.5x per RK4 step,
-whose stages already share geometries), at the price of an approximation; the exact path is
-within ~1-2x of the 0.8 ms/1024-member goal.
+Wind (inertial, W_x forward-horizontal, W_z down [m/s], uniform around the bird): the loads are
+those at the air-relative velocity (u - W_x', w - W_z', q), W' = :func:`body_wind`; the state
+(u, w) stays the inertial velocity in body axes. Mods: ``mass_scale`` and ``inertia_scale``
+multiply m and I_yy; they scale only the aerodynamic accelerations F/m and M/I_yy.
 """
 
 from __future__ import annotations
 
 import math
 import numbers
-import time
-from concurrent.futures import ThreadPoolExecutor
+import warnings
 
 import numpy as np
 
-from .kinematics import joint_angle_array
-from .lifting_line import build_wings
-from .params import BirdParams, JointLaw
+from ..protocol import AdvanceResult, Mods, as_mods, check_state, rk4_advance_wind
+from . import kernel as _k
+from .kernel import body_wind
+from .params import BirdParams
+from .tables import ShapeTables
 
-__all__ = ["ActuatedBird", "f_actuated", "body_wind", "A_SX_RANGE_DEG", "R_SH_Z_MAX"]
+__all__ = ["BirdFlier", "body_wind", "A_SX_RANGE", "R_SH_Z_MAX", "ActuatedBird"]
 
-#: Open interval of admissible flapping amplitudes [deg].
-A_SX_RANGE_DEG = (0.0, 90.0)
+#: Open interval of admissible flapping amplitudes A_sx [rad].
+A_SX_RANGE = (0.0, 0.5 * math.pi)
 #: Admissible |r_sh_z| [m] (closed interval [-R_SH_Z_MAX, R_SH_Z_MAX]).
 R_SH_Z_MAX = 0.2
+#: Times within this fraction of a half step of a half-grid node are that node.
+GRID_RTOL = 1e-7
 
-_INV_4PI = 1.0 / (4.0 * math.pi)
-# _NEG_NOTE: numpy 2.4.6 computes np.negative(a[:, 0], out=b[:, 0]) wrongly for 2-d a, b (it
-# reads a row instead of the column); multiply by -1.0 instead.
-#: |1/pivot| above which a geometry is re-solved with LAPACK (system entries are O(1)).
-_PIVOT_INV_MAX = 1e8
-
-
-def body_wind(theta, wind):
-    """Body-axis components (W_x', W_z') of an inertial wind (W_x forward, W_z down) [m/s].
-
-    W_x' = W_x cos(theta) - W_z sin(theta), W_z' = W_x sin(theta) + W_z cos(theta)
-    (see the module docstring for the derivation from spec §2).
-    """
-    wind = np.asarray(wind, dtype=float)
-    c, s = np.cos(theta), np.sin(theta)
-    wx, wz = wind[..., 0], wind[..., 1]
-    return wx * c - wz * s, wx * s + wz * c
+_NO_WIND = np.zeros((1, 2))
+_NO_WIND3 = np.zeros((1, 1, 2))
 
 
-# ---------------------------------------------------------------------------------------------
-# input checking
-# ---------------------------------------------------------------------------------------------
-def _per_member(value, name, batch_shape, *, default=None, lo=None, hi=None, closed=False,
-                positive=False):
-    """Float (0-d input) or flat (N,) array broadcast from ``batch_shape``; range-checked."""
-    if value is None:
-        return default
-    arr = np.asarray(value, dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite")
-    if positive and np.any(arr <= 0.0):
-        raise ValueError(f"{name} must be > 0, got min {arr.min():g}")
-    if lo is not None:
-        out = ((arr < lo) | (arr > hi)) if closed else ((arr <= lo) | (arr >= hi))
-        if np.any(out):
-            rng = f"[{lo:g}, {hi:g}]" if closed else f"({lo:g}, {hi:g})"
-            raise ValueError(f"{name} must be in {rng}, got values in "
-                             f"[{arr.min():g}, {arr.max():g}]")
-    if arr.ndim == 0:
-        return float(arr)
+def _broadcast(a, shape):
+    """np.broadcast_to without the call when the shape already fits (the common case)."""
+    return a if a.shape == shape else np.broadcast_to(a, shape)
+
+
+def _pairs(name, value, layout, bs, N):
+    """``value`` (..., 2) broadcast to the batch shape ``bs`` as an (N, 2) array."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0 or a.shape[-1] != 2:
+        raise ValueError(f"{name} must have shape (..., 2) = {layout}, got {a.shape}")
     try:
-        flat = np.broadcast_to(arr, batch_shape).reshape(-1)
+        return _broadcast(a, bs + (2,)).reshape(N, 2)
     except ValueError:
-        raise ValueError(f"{name} with shape {arr.shape} is not broadcastable to x.shape[:-1] = "
-                         f"{batch_shape}") from None
-    if len(flat) and flat.min() == flat.max():
-        return float(flat[0])  # uniform: treat as shared
-    return flat
+        raise ValueError(f"{name} with shape {a.shape} is not broadcastable to "
+                         f"x.shape[:-1] + (2,) = {bs + (2,)}") from None
 
 
-# ---------------------------------------------------------------------------------------------
-# shape tables
-# ---------------------------------------------------------------------------------------------
-class _ShapeTables:
-    """Pre-rotation wing data per time instant, in slots (slot axis last, for ``np.take``).
-
-    * ``S`` (3, nv, cap): components of the shape-frame vectors at t: right-wing line points
-      Lambda_0..Lambda_{n-1}, then chat, normal and ell = normal x chat at the h = n/2 centres
-      Lambda_0, Lambda_2, ...;
-    * ``So`` (3, h, cap): the centres at t_o (t - delta_kin, or t + delta_kin where the
-      "consistent" kinematic difference switches to a forward difference);
-    * ``rx`` (4, cap): cos/sin of shoulder_x at t and at t_o;
-    * ``hc`` (h, cap): D = a0 c / 2 at the centres; ``sod`` (cap,): sigma / delta_kin
-      (sigma = +1 backward, -1 forward difference); ``t_o`` (cap,).
-    """
-
-    def __init__(self, p: BirdParams, capacity: int):
-        self.p = p
-        n = p.disc.n_ll
-        self.n, self.h = n, n // 2
-        self.nv = n + 3 * self.h
-        self.capacity = cap = int(capacity)
-        g = p.gait
-        zero = JointLaw(0.0, 0.0, 0.0)
-        self.gait0 = type(g)(frequency=g.frequency, shoulder_x=zero, shoulder_z=zero,
-                             shoulder_y=g.shoulder_y, elbow_y=g.elbow_y, elbow_x=g.elbow_x,
-                             wrist_y=g.wrist_y, wrist_z=g.wrist_z)
-        self.S = np.empty((3, self.nv, cap))
-        self.So = np.empty((3, self.h, cap))
-        self.Ct = np.empty((cap, 3 * self.nv, 3))  # coefficients(s), one matrix per slot
-        self.Cto = np.empty((cap, 3 * self.h, 3))
-        self.rx = np.empty((4, cap))
-        self.hc = np.empty((self.h, cap))
-        self.sod = np.empty(cap)
-        self.t_o = np.empty(cap)
-        self.slot = {}  # float t -> slot
-        self._keys = [None] * cap
-        self._next = 0
-        self.built = 0
-
-    def build(self, ts, protect=()):
-        """Fill slots (FIFO replacement, never of the slots in ``protect``) for the times
-        ``ts`` (1-d, not yet cached)."""
-        p = self.p
-        disc, wing = p.disc, p.wing
-        n, h = self.n, self.h
-        ts = np.asarray(ts, dtype=float)
-        K = len(ts)
-        t_o = ts - disc.delta_kin
-        wb = build_wings(np.concatenate((ts, t_o)), self.gait0, wing, disc)
-        ng = wb.n_gap
-        if np.any(ng != 3):
-            k = int(np.argmax(ng != 3))
-            raise ValueError(
-                "params.disc: the actuated model needs the body-gap point count n_gap = 3 of the "
-                f"reference discretisation (spec §6.4), got {int(ng[k])} at "
-                f"t = {np.concatenate((ts, t_o))[k]!r}")
-        line_o = wb.line[K:].copy()
-        sod = np.full(K, 1.0 / disc.delta_kin)
-        if disc.kinematic_difference == "consistent":  # as aero._fix_straddling
-            passes = wb.smoothing_passes
-            bad = np.flatnonzero(np.any(passes[:K] != passes[K:], axis=1))
-            if len(bad):
-                wf = build_wings(ts[bad] + disc.delta_kin, self.gait0, wing, disc)
-                ok = np.all(wf.smoothing_passes == passes[bad], axis=1) & (wf.n_gap == 3)
-                k = bad[ok]
-                line_o[k] = wf.line[ok]
-                t_o[k] = ts[k] + disc.delta_kin
-                sod[k] = -1.0 / disc.delta_kin
-        ci = slice(0, n, 2)
-        ch, nr = wb.chat[:K, ci], wb.normal[:K, ci]
-        ell = np.empty_like(nr)  # ell = n x chat (spec §7)
-        ell[..., 0] = nr[..., 1] * ch[..., 2] - nr[..., 2] * ch[..., 1]
-        ell[..., 1] = nr[..., 2] * ch[..., 0] - nr[..., 0] * ch[..., 2]
-        ell[..., 2] = nr[..., 0] * ch[..., 1] - nr[..., 1] * ch[..., 0]
-        vecs = np.concatenate((wb.line[:K], ch, nr, ell), axis=1)  # (K, nv, 3)
-        sx = joint_angle_array(ts, p.gait)[:, 0]
-        sxo = joint_angle_array(t_o, p.gait)[:, 0]
-        hc = 0.5 * p.aero.lift_slope * wb.chord[:K, ci]
-        for k in range(K):
-            s = self._next
-            while s in protect:
-                s = (s + 1) % self.capacity
-            old = self._keys[s]
-            if old is not None:
-                del self.slot[old]
-            tk = float(ts[k])
-            self._keys[s] = tk
-            self.slot[tk] = s
-            self._next = (s + 1) % self.capacity
-            self.S[:, :, s] = vecs[k].T
-            self.So[:, :, s] = line_o[k, ci].T
-            self.rx[:, s] = (math.cos(sx[k]), math.sin(sx[k]), math.cos(sxo[k]),
-                             math.sin(sxo[k]))
-            self.hc[:, s] = hc[k]
-            self.sod[s] = sod[k]
-            self.t_o[s] = t_o[k]
-            self.Ct[s] = self.coefficients(s)
-            self.Cto[s] = self.coefficients(s, o=True)
-        self.built += K
-
-    def prefetch(self, ts, chunk=256):
-        ts = np.unique(np.asarray(ts, dtype=float).ravel())
-        missing = [t for t in ts.tolist() if t not in self.slot][-self.capacity:]
-        for i in range(0, len(missing), chunk):
-            self.build(np.array(missing[i:i + chunk]))
-        return len(missing)
-
-    def slots(self, times):
-        """Slot indices of the 1-d array of distinct ``times`` (building missing ones)."""
-        tl = times.tolist()
-        if len(tl) > self.capacity:
-            raise ValueError(f"more distinct times ({len(tl)}) in one call than the shape-table "
-                             f"capacity ({self.capacity}); raise ActuatedBird(cache_size=...)")
-        sl = self.slot
-        missing = [t for t in tl if t not in sl]
-        if missing:  # keep the slots this call needs
-            self.build(np.array(missing), protect={sl[t] for t in tl if t in sl})
-        return np.array([sl[t] for t in tl], dtype=np.intp)
-
-    def coefficients(self, s, o=False):
-        """(3 m, 3) matrix C with rotated vectors = C @ (1, cos sz, sin sz) for slot ``s``.
-
-        Rz(sz) v = (c v0 - s v1, s v0 + c v1, v2), then Rx(sx): y -> ca y - sa z, z -> sa y + ca z.
-        """
-        v = self.So[:, :, s] if o else self.S[:, :, s]
-        ca, sa = (self.rx[2, s], self.rx[3, s]) if o else (self.rx[0, s], self.rx[1, s])
-        m = v.shape[1]
-        C = np.zeros((3, m, 3))
-        C[0, :, 1] = v[0]
-        C[0, :, 2] = -v[1]
-        C[1, :, 0] = -sa * v[2]
-        C[1, :, 1] = ca * v[1]
-        C[1, :, 2] = ca * v[0]
-        C[2, :, 0] = ca * v[2]
-        C[2, :, 1] = sa * v[1]
-        C[2, :, 2] = sa * v[0]
-        return C.reshape(3 * m, 3)
+def _positive_int(name, v, minimum=1):
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < minimum:
+        raise ValueError(f"{name} must be an int >= {minimum}, got {v!r}")
+    return int(v)
 
 
-def _rotate_into(out, v, c, s, ca, sa, tmp):
-    """out (3, m, G) = Rx(sx) Rz(sz) v for per-member v (3, m, G) and angles' cos/sin (G,)."""
-    a = tmp
-    np.multiply(v[0], s, out=a)  # a = s v0 + c v1
-    np.multiply(v[1], c, out=out[1])
-    a += out[1]
-    np.multiply(v[0], c, out=out[0])  # X = c v0 - s v1
-    np.multiply(v[1], s, out=out[2])
-    out[0] -= out[2]
-    np.multiply(a, ca, out=out[1])  # Y = ca a - sa v2
-    np.multiply(v[2], sa, out=out[2])
-    out[1] -= out[2]
-    a *= sa  # Z = sa a + ca v2
-    np.multiply(v[2], ca, out=out[2])
-    out[2] += a
-
-
-# ---------------------------------------------------------------------------------------------
-# work buffers
-# ---------------------------------------------------------------------------------------------
-class _Buffers:
-    """Named, reused float buffers (allocation-free steady state, see the module notes)."""
-
-    def __init__(self):
-        self._b = {}
-
-    def __call__(self, name, shape):
-        b = self._b.get(name)
-        if b is None or b.shape != shape:
-            b = self._b[name] = np.empty(shape)
-        return b
-
-
-class _Kernel:
-    """Geometry + state kernel with its own buffers and geometry memo (one per thread)."""
-
-    def __init__(self, bird: "ActuatedBird", memo_size: int = 3):
-        self.bird = bird
-        self.tb = bird._tables
-        self.buf = _Buffers()
-        self.memo = []  # [key, entry] most recent last
-        self.memo_size = memo_size
-        self.hits = 0
-        self.misses = 0
-        self.prof = None  # {stage: [seconds, ...]} when profiling (benchmarks), else None
-        self._t = 0.0
-
-    def _mark(self, stage):
-        if self.prof is not None:
-            t = time.perf_counter()
-            self.prof.setdefault(stage, []).append(t - self._t)
-            self._t = t
-
-    # -- geometry -------------------------------------------------------------------------------
-    def geometry(self, key, slot, sg, tg, Ag):
-        """Per-geometry data (dict of arrays, batch axis last) for G = len(Ag) geometries.
-
-        ``slot``: the common slot (all geometries at one time) or None with per-geometry slots
-        ``sg`` and times ``tg``.
-        """
-        for k, (mk, ent) in enumerate(self.memo):
-            if mk == key:
-                self.hits += 1
-                if k != len(self.memo) - 1:
-                    self.memo.append(self.memo.pop(k))
-                return ent
-        self.misses += 1
-        if len(self.memo) >= self.memo_size:
-            _, ent = self.memo.pop(0)  # recycle the least recently used entry's buffers
-        else:
-            ent = {"buf": _Buffers()}
-        self._build(ent, slot, sg, tg, Ag)
-        self.memo.append([key, ent])
-        return ent
-
-    def _build(self, ent, slot, sg, tg, Ag):
-        tb, bird, B, W = self.tb, self.bird, ent["buf"], self.buf
-        if self.prof is not None:
-            self._t = time.perf_counter()
-        n, h, nv, b = tb.n, tb.h, tb.nv, bird._b
-        G = len(Ag)
-        q0, ph, om = bird._sz
-        amp = np.radians(Ag)
-        to = tb.t_o[slot] if slot is not None else tb.t_o[sg]
-        # same arithmetic as kinematics.joint_angle_array
-        sz = q0 + amp * np.sin(om * tg + ph)
-        szo = q0 + amp * np.sin(om * to + ph)
-        V = B("V", (3, nv, G))
-        Co = B("Co", (3, h, G))
-        if slot is not None:
-            m = W("m", (3, G))
-            m[0] = 1.0
-            np.cos(sz, out=m[1])
-            np.sin(sz, out=m[2])
-            np.matmul(tb.Ct[slot], m, out=V.reshape(3 * nv, G))
-            np.cos(szo, out=m[1])
-            np.sin(szo, out=m[2])
-            np.matmul(tb.Cto[slot], m, out=Co.reshape(3 * h, G))
-            hc = B("hc", (h, 1))  # copies: the table slot may be refilled later
-            hc[:, 0] = tb.hc[:, slot]
-            sod = float(tb.sod[slot])
-        else:
-            c, s = np.cos(sz), np.sin(sz)
-            rx = np.take(tb.rx, sg, axis=1)
-            Sg = np.take(tb.S, sg, axis=2, out=W("Sg", (3, nv, G)))
-            _rotate_into(V, Sg, c, s, rx[0], rx[1], W("rot", (nv, G)))
-            Sgo = np.take(tb.So, sg, axis=2, out=W("Sgo", (3, h, G)))
-            _rotate_into(Co, Sgo, np.cos(szo), np.sin(szo), rx[2], rx[3], W("roto", (h, G)))
-            hc = np.take(tb.hc, sg, axis=1, out=B("hc", (h, G)))
-            sod = tb.sod[sg]
-        self._mark('geometry: rotate shape tables')
-        C = V[:, 0:n:2]  # centres (shoulder origin), (3, h, G)
-        Jr = V[:, 1:n:2]  # right-wing junctions
-        vk = np.subtract(C, Co, out=B("vk", (3, h, G)))  # kinematic velocity (spec §7)
-        vk *= sod
-        # element junction segments; the root element starts at the body mid point (-b, y0, z0)
-        dJ = W("dJ", (3, h, G))
-        np.subtract(Jr[:, 1:], Jr[:, :-1], out=dJ[:, 1:])
-        np.add(Jr[0, 0], b, out=dJ[0, 0])
-        np.subtract(Jr[1:, 0], C[1:, 0], out=dJ[1:, 0])
-        sq = W("sq", (3, h, G))
-        np.multiply(dJ, dJ, out=sq)
-        dl = np.add(sq[0], sq[1], out=W("dl", (h, G)))
-        ds = np.add(dl, sq[2], out=B("ds", (h, G)))
-        np.sqrt(ds, out=ds)
-        np.sqrt(dl, out=dl)
-        self._mark('geometry: v_kin, segments, ds')
-        # folded Biot-Savart influence (spec §8): right junction k minus its mirror image, which
-        # carries the opposite shed strength; H[i, k] = (v_x, v_y) at centre i per unit gamma_k
-        Xc = np.add(C[0], b, out=W("Xc", (h, G)))
-        Xj = np.add(Jr[0], b, out=W("Xj", (h, G)))
-        sh3 = (h, h, G)
-        dXr = np.subtract(Xc[:, None], Xj[None], out=W("dXr", sh3))
-        dXl = np.add(Xc[:, None], Xj[None], out=W("dXl", sh3))
-        dY = np.subtract(C[1][:, None], Jr[1][None], out=W("dY", sh3))
-        dY2 = np.multiply(dY, dY, out=W("dY2", sh3))
-        fr = np.multiply(dXr, dXr, out=W("fr", sh3))
-        fr += dY2
-        np.divide(_INV_4PI, fr, out=fr)
-        fl = np.multiply(dXl, dXl, out=W("fl", sh3))
-        fl += dY2
-        np.divide(_INV_4PI, fl, out=fl)
-        Hx = np.subtract(fr, fl, out=B("Hx", sh3))
-        Hx *= dY
-        dXr *= fr
-        dXl *= fl
-        Hy = np.subtract(dXl, dXr, out=B("Hy", sh3))
-        self._mark('geometry: influence H (8x8 pairs)')
-        # downwash w = v . (dJy, -dJx)/dl; with D folded in: Kc = D (Hx dJy - Hy dJx)/dl
-        dxn = np.divide(dJ[1], dl, out=W("dxn", (h, G)))
-        dxn *= hc
-        dyn = np.divide(dJ[0], dl, out=W("dyn", (h, G)))
-        dyn *= hc
-        Kc = np.multiply(Hx, dxn[:, None], out=W("Kc", sh3))
-        tmp = np.multiply(Hy, dyn[:, None], out=W("fr", sh3))
-        Kc -= tmp
-        # system (I + D K B) restricted to symmetric Gamma: Gamma_R -> shed strengths
-        # gamma_R[k] = Gamma_R[k+1] - Gamma_R[k] (Gamma_R[h] = 0)
-        A = B("LU", sh3)
-        np.multiply(Kc[:, 0], -1.0, out=A[:, 0])  # (np.negative: see _NEG_NOTE)
-        np.subtract(Kc[:, :-1], Kc[:, 1:], out=A[:, 1:])
-        A.reshape(h * h, G)[::h + 1] += 1.0
-        self._mark('geometry: system assembly')
-        inv = B("inv", (h, G))
-        _lu_factor(A, inv, W("lut", (h * h * G,)))
-        self._mark('geometry: LU factorisation')
-        ent.update(Cy=C[1], Cz=C[2], vk=vk, chat=V[:, n:n + h], nrm=V[:, n + h:n + 2 * h],
-                   ell=V[:, n + 2 * h:], ds=ds, hc=hc, Hx=Hx, Hy=Hy, LU=A, inv=inv, bad=None)
-        badmask = ~(np.abs(inv) < _PIVOT_INV_MAX).all(axis=0)
-        if badmask.any():  # rebuild those systems (LU overwrote them) for a pivoting solve
-            idx = np.flatnonzero(badmask)
-            Kb = np.moveaxis(Kc[..., idx], -1, 0)
-            Ab = np.empty_like(Kb)
-            Ab[..., 0] = -Kb[..., 0]
-            np.subtract(Kb[..., :-1], Kb[..., 1:], out=Ab[..., 1:])
-            Ab += np.eye(h)
-            bird.fallbacks += len(idx)
-            ent["bad"] = (idx, Ab)
-
-    # -- state part -----------------------------------------------------------------------------
-    def loads(self, geo, inv, u, w, q, rz):
-        """Body loads (3, N) = (F_x', F_z', M_y') of members with states (u_rel, w_rel, q)."""
-        W = self.buf
-        h = geo["ds"].shape[0]
-        N = len(q)
-        if inv is not None:  # members share geometries: gather per member
-            g = {}
-            for k in ("Cy", "Cz", "vk", "chat", "nrm", "ell", "ds", "hc", "Hx", "Hy", "LU",
-                      "inv"):
-                v = geo[k]
-                g[k] = v if v.shape[-1] == 1 else np.take(v, inv, axis=-1,
-                                                          out=W("g" + k, v.shape[:-1] + (N,)))
-        else:
-            g = geo
-        if self.prof is not None:
-            self._t = time.perf_counter()
-        sh = (h, N)
-        Cy, Cz, vk, chat, nrm, ell = g["Cy"], g["Cz"], g["vk"], g["chat"], g["nrm"], g["ell"]
-        t1, t2 = W("t1", sh), W("t2", sh)
-        rze = np.add(Cz, rz, out=W("rze", sh))  # lever-arm z from G
-        # relative air velocity V = U_inf - Omega x r - v_kin, U_inf = (0, w, u) (spec §7)
-        Vx = np.multiply(vk[0], -1.0, out=W("Vx", sh))
-        Vy = np.multiply(rze, q, out=W("Vy", sh))
-        Vy += w
-        Vy -= vk[1]
-        Vz = np.multiply(Cy, q, out=W("Vz", sh))
-        np.subtract(u, Vz, out=Vz)
-        Vz -= vk[2]
-        lx, ly, lz = ell[0], ell[1], ell[2]
-        lV = np.multiply(lx, Vx, out=W("lV", sh))
-        lV += np.multiply(ly, Vy, out=t1)
-        lV += np.multiply(lz, Vz, out=t1)
-        # V_perp = V - ell (ell . V)
-        Px = np.multiply(lx, lV, out=W("Px", sh))
-        np.subtract(Vx, Px, out=Px)
-        Py = np.multiply(ly, lV, out=W("Py", sh))
-        np.subtract(Vy, Py, out=Py)
-        Pz = np.multiply(lz, lV, out=W("Pz", sh))
-        np.subtract(Vz, Pz, out=Pz)
-        U = np.multiply(Px, Px, out=W("U", sh))
-        U += np.multiply(Py, Py, out=t1)
-        U += np.multiply(Pz, Pz, out=t1)
-        np.sqrt(U, out=U)
-        a = np.multiply(Px, chat[0], out=W("a", sh))
-        a += np.multiply(Py, chat[1], out=t1)
-        a += np.multiply(Pz, chat[2], out=t1)
-        bb = np.multiply(Px, nrm[0], out=t2)
-        bb += np.multiply(Py, nrm[1], out=t1)
-        bb += np.multiply(Pz, nrm[2], out=t1)
-        self._mark('state: V, V_perp, U, a, b')
-        rhs = np.arctan2(bb, a, out=W("rhs", sh))
-        rhs *= U
-        rhs *= g["hc"]
-        self._mark('state: alpha, rhs')
-        gam = _lu_solve(g["LU"], g["inv"], rhs, W("gam", sh), W("lst", sh))
-        if geo["bad"] is not None:
-            _lapack_fix(geo, inv, rhs, gam)
-        self._mark('state: LU solve')
-        # shed strengths of the right junctions, gamma_R[k] = Gamma_R[k+1] - Gamma_R[k]
-        gr = W("gr", sh)
-        np.subtract(gam[1:], gam[:-1], out=gr[:-1])
-        np.multiply(gam[-1], -1.0, out=gr[-1])
-        Wx = np.einsum("ijn,jn->in", g["Hx"], gr, out=W("Wx", sh))  # induced v; W = V + v
-        Wx += Vx
-        Wy = np.einsum("ijn,jn->in", g["Hy"], gr, out=W("Wy", sh))
-        Wy += Vy
-        self._mark('state: induced velocity')
-        # element force factors (W x ell)_y, _z; F_i = rho Gamma_i ds_i (W x ell)
-        cy = np.multiply(Vz, lx, out=Vz)
-        cy -= np.multiply(Wx, lz, out=t1)
-        cz = np.multiply(Wx, ly, out=Wx)
-        cz -= np.multiply(Wy, lx, out=t1)
-        gd = np.multiply(gam, g["ds"], out=gam)
-        Fy = np.multiply(gd, cy, out=cy)
-        Fz = np.multiply(gd, cz, out=cz)
-        out = np.empty((3, N))
-        two_rho = 2.0 * self.bird._rho  # both wings (mirror symmetry)
-        Fy_t = Fy.sum(axis=0)
-        Fz_t = Fz.sum(axis=0)
-        Mx = np.multiply(Cy, Fz, out=t1)
-        Mx -= np.multiply(rze, Fy, out=t2)
-        np.multiply(Fz_t, -two_rho, out=out[0])  # F_x' = -F_zw
-        np.multiply(Fy_t, -two_rho, out=out[1])  # F_z' = -F_yw
-        np.multiply(Mx.sum(axis=0), two_rho, out=out[2])  # M_y' = M_xw about G
-        self._mark('state: forces, totals')
-        return out
-
-
-def _lu_factor(A, inv, tmp):
-    """In-place Doolittle LU without pivoting of A (h, h, G) (batch axis last); 1/diag(U) in
-    ``inv`` (h, G); ``tmp`` is a scratch buffer of h*h*G floats."""
-    h, _, G = A.shape
-    for k in range(h):
-        np.divide(1.0, A[k, k], out=inv[k])
-        if k + 1 < h:
-            r = h - k - 1
-            lk = A[k + 1:, k]
-            lk *= inv[k]
-            t = tmp[:r * r * G].reshape(r, r, G)
-            np.multiply(lk[:, None], A[k, None, k + 1:], out=t)
-            A[k + 1:, k + 1:] -= t
-
-
-def _lu_solve(LU, inv, b, y, tmp):
-    """Solve with the factors of :func:`_lu_factor` (broadcast on the last axis) into ``y``."""
-    h = b.shape[0]
-    np.copyto(y, b)
-    for j in range(h - 1):
-        t = np.multiply(LU[j + 1:, j], y[j], out=tmp[:h - j - 1])
-        y[j + 1:] -= t
-    for j in range(h - 1, -1, -1):
-        y[j] *= inv[j]
-        if j:
-            t = np.multiply(LU[:j, j], y[j], out=tmp[:j])
-            y[:j] -= t
-    return y
-
-
-def _lapack_fix(geo, inv, rhs, gam):
-    idx, A = geo["bad"]
-    for j, k in enumerate(idx):
-        cols = np.array([k]) if inv is None else np.flatnonzero(inv == k)
-        if len(cols):
-            gam[:, cols] = np.linalg.solve(A[j], rhs[:, cols])
-
-
-# ---------------------------------------------------------------------------------------------
-# public model
-# ---------------------------------------------------------------------------------------------
-class ActuatedBird:
-    """Bird vector field with per-member flapping amplitude, shoulder offset, wind and
-    mass/inertia scales, evaluated for a batch of states in one vectorised call.
+class BirdFlier:
+    """The longitudinal bird (Ducci et al. 2021) as a batched :class:`Flier`.
 
     Parameters
     ----------
     params : BirdParams, optional
-        Base parameters (default ``BirdParams()``): the defaults of ``A_sx`` (its
-        ``gait.shoulder_z`` amplitude) and ``r_sh_z``, and everything else (gait, wing,
-        discretisation, body constants). ``aero.circulation`` must be ``"direct"``.
+        Everything but the inputs (default ``BirdParams()``); its own amplitude and shoulder
+        offset are :attr:`u_nominal`. ``aero.circulation = "parity"`` runs the authors' relaxed
+        iteration in the same kernel.
+    n_grid : int or None
+        RK4 steps per period of the environments' time grid (default 160; None: no grid, every
+        time goes through the float-time cache). The grid tables are built on first use.
+    t0 : float
+        Start of the grid [s].
     cache_size : int
-        Number of distinct time instants whose shape tables are kept (FIFO). One RK4 period with
-        160 steps visits 320 instants.
-    dedupe : bool
-        Detect members sharing (t, A_sx) and factorise once per distinct pair (costs one
-        ``np.unique``; uniform t/A_sx arrays are always detected).
-    n_threads : int
-        Split batches of at least ``2 * thread_min`` members into this many chunks evaluated in
-        parallel threads (numpy releases the GIL in its loops). Default 1.
-    thread_min : int
-        Minimum members per thread chunk.
+        Capacity of the float-time table cache (off-grid times).
 
-    Notes
-    -----
-    All methods take ``t`` (float or array broadcastable to ``x.shape[:-1]``) and ``x`` (..., 4);
-    the per-member arguments must be broadcastable to ``x.shape[:-1]``. With ``A_sx`` and
-    ``r_sh_z`` equal to a parameter set's values the results equal :class:`BirdModel` of those
-    parameters up to round-off.
+    Attributes
+    ----------
+    name, state_names, input_names : the :class:`Flier` descriptors.
+    params : BirdParams
     """
 
-    def __init__(self, params: BirdParams | None = None, cache_size: int = 2048,
-                 dedupe: bool = True, n_threads: int = 1, thread_min: int = 128):
+    name = "bird"
+    state_names = ("u", "w", "q", "theta")
+    input_names = ("A_sx", "r_sh_z")
+
+    def __init__(self, params: BirdParams | None = None, *, n_grid: int | None = 160,
+                 t0: float = 0.0, cache_size: int = 1024):
         if params is None:
             params = BirdParams()
         if not isinstance(params, BirdParams):
-            raise TypeError(f"params must be a BirdParams, got {type(params).__name__}")
-        if params.aero.circulation != "direct":
-            raise ValueError("params.aero.circulation must be 'direct' for the actuated model "
-                             f"(parity iteration not implemented), got "
-                             f"{params.aero.circulation!r}")
+            raise TypeError(f"params must be a BirdParams or None, got {type(params).__name__}")
         if params.disc.n_ll % 2:
             raise ValueError(f"params.disc.n_ll must be even (centres and junctions alternate, "
                              f"spec §6.4), got {params.disc.n_ll}")
-        for name, v in (("cache_size", cache_size), ("n_threads", n_threads),
-                        ("thread_min", thread_min)):
-            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 1:
-                raise ValueError(f"{name} must be a positive int, got {v!r}")
         self.params = params
-        self.dedupe = bool(dedupe)
-        self.n_threads = int(n_threads)
-        self.thread_min = int(thread_min)
-        self._tables = _ShapeTables(params, int(cache_size))
-        law = params.gait.shoulder_z
-        self._sz = (law.q0, law.phase, params.gait.omega)
-        self._A0 = params.amplitude_deg
-        self._rz0 = params.r_sh_z
-        body = params.body
-        self._m, self._I, self._g, self._rho = body.mass, body.I_yy, body.g, body.rho
-        self._b = params.wing.b_half
-        self._kernels = [_Kernel(self) for _ in range(self.n_threads)]
-        self._pool = None
-        self.fallbacks = 0  # geometries re-solved with LAPACK (tiny pivot), diagnostics
+        self._cache_size = _positive_int("cache_size", cache_size)
+        self._tables = ShapeTables(params, self._cache_size)
+        self._par = _k.pack_params(params)
+        self._u0 = np.array([params.gait.shoulder_z.amplitude, params.r_sh_z])
+        self._grid = None  # (t0, h, n_grid) requested
+        self._grid_built = False
+        if n_grid is not None:
+            self.set_grid(t0, n_grid, build=False)
 
     def __reduce__(self):
-        return (ActuatedBird, (self.params, self._tables.capacity, self.dedupe, self.n_threads,
-                               self.thread_min))
+        g = self._grid
+        return (_rebuild, (self.params, None if g is None else g[2],
+                           0.0 if g is None else g[0], self._cache_size))
 
     def __repr__(self):
-        return f"ActuatedBird(A_sx={self._A0:g} deg, r_sh_z={self._rz0:g} m)"
+        g = "" if self._grid is None else f", n_grid={self._grid[2]}"
+        return (f"BirdFlier(A_sx={math.degrees(self._u0[0]):g} deg, "
+                f"r_sh_z={self._u0[1]:g} m{g})")
 
+    # ------------------------------------------------------------------ descriptors
     @property
     def period(self) -> float:
         """Flapping period T [s]."""
         return self.params.period
 
+    @property
+    def u_nominal(self) -> np.ndarray:
+        """(A_sx [rad], r_sh_z [m]) of the parameter set."""
+        return self._u0.copy()
+
+    @property
+    def n_grid(self):
+        """Grid steps per period (None without a grid)."""
+        return None if self._grid is None else self._grid[2]
+
+    @property
+    def grid_step(self):
+        """Grid step h = T / n_grid [s] (None without a grid)."""
+        return None if self._grid is None else self._grid[1]
+
+    @property
+    def grid_times(self):
+        """The grid t0 + j h, j = 0..n_grid-1 [s] (None without a grid)."""
+        if self._grid is None:
+            return None
+        t0, h, n = self._grid
+        return t0 + h * np.arange(n)
+
+    # ------------------------------------------------------------------ tables
+    def set_grid(self, t0: float, n_grid: int, *, build: bool = True) -> None:
+        """Use the grid t_j = t0 + j T/n_grid: tabulate the shape at its nodes and half steps
+        (2 n_grid instants, one vectorised build; ``build=False`` defers it to first use)."""
+        n = _positive_int("n_grid", n_grid)
+        t0 = float(t0)
+        if not math.isfinite(t0):
+            raise ValueError(f"t0 must be finite, got {t0!r}")
+        self._grid = (t0, self.period / n, n)
+        self._grid_built = False
+        if build:
+            self._build_grid()
+
+    def _build_grid(self):
+        t0, h, n = self._grid
+        self._tables.set_grid(t0, 0.5 * h, 2 * n)
+        self._grid_built = True
+
+    def _half_index(self, t):
+        """Half-grid indices of times ``t`` (array) or None if there is no grid or any is off."""
+        if self._grid is None:
+            return None
+        t0, h, n = self._grid
+        r = (t - t0) / (0.5 * h)
+        i = np.rint(r)
+        if not (np.abs(r - i) <= GRID_RTOL).all():
+            return None
+        if not self._grid_built:
+            self._build_grid()
+        return np.mod(i.astype(np.int64), 2 * n)
+
     def prefetch(self, times) -> int:
-        """Build the shape tables of all ``times`` not yet cached (vectorised); returns count."""
-        t = np.asarray(times, dtype=float)
-        if not np.all(np.isfinite(t)):
-            raise ValueError("times must be finite")
-        return self._tables.prefetch(t)
+        """Build the float-time tables of ``times`` not yet cached (vectorised); returns count."""
+        return self._tables.prefetch(times)
 
     def cache_info(self) -> dict:
-        """Shape-table and geometry-memo statistics."""
-        tb = self._tables
-        return {"size": len(tb.slot), "maxsize": tb.capacity, "built": tb.built,
-                "geometry_hits": sum(k.hits for k in self._kernels),
-                "geometry_misses": sum(k.misses for k in self._kernels),
-                "lapack_fallbacks": self.fallbacks}
+        """Table statistics: float-time cache size/hits/misses, grid slots, instants built."""
+        return self._tables.info()
+
+    def _slots(self, t):
+        """Table slots of the times ``t`` (flat array)."""
+        if not np.isfinite(t).all():
+            raise ValueError("t must be finite")
+        idx = self._half_index(t)
+        if idx is not None:
+            return idx
+        return self._tables.slots(t)
 
     # ------------------------------------------------------------------ input handling
-    def _inputs(self, t, x, A_sx, r_sh_z, wind):
-        x = np.asarray(x, dtype=float)
-        if x.ndim == 0 or x.shape[-1] != 4:
-            raise ValueError(f"x must have shape (..., 4) = (u, w, q, theta), got {x.shape}")
-        if not np.all(np.isfinite(x)):
-            raise ValueError("x must be finite")
+    def _inputs(self, x, u, bs, N):
+        """(A (N,), r_sh_z (N,)) validated."""
+        if u is None:
+            return np.full(N, self._u0[0]), np.full(N, self._u0[1])
+        ua = _pairs("u", u, "(A_sx [rad], r_sh_z [m])", bs, N)
+        A, rz = ua[:, 0], ua[:, 1]
+        if not ((A > A_SX_RANGE[0]) & (A < A_SX_RANGE[1])).all():  # also rejects NaN
+            raise ValueError(f"u[..., 0] = A_sx must be finite and in (0, pi/2) rad, got values "
+                             f"in [{A.min():g}, {A.max():g}]")
+        if not (np.abs(rz) <= R_SH_Z_MAX).all():
+            raise ValueError(f"u[..., 1] = r_sh_z must be finite and in [-{R_SH_Z_MAX:g}, "
+                             f"{R_SH_Z_MAX:g}] m, got values in [{rz.min():g}, {rz.max():g}]")
+        return _k.as_arg(A), _k.as_arg(rz)
+
+    @staticmethod
+    def _mods(mods, bs, N):
+        """(mass_scale (N,), inertia_scale (N,)) from Mods/dict/None, broadcast to ``bs``."""
+        if mods is None:
+            one = np.ones(N)
+            return one, one
+        if isinstance(mods, dict):
+            unknown = set(mods) - {"mass_scale", "inertia_scale"}
+            if unknown:
+                raise ValueError(f"mods: unknown keys {sorted(unknown)}; allowed: mass_scale, "
+                                 "inertia_scale")
+            mods = Mods(**mods)
+        if isinstance(mods, Mods):
+            flat = {}
+            for name in ("mass_scale", "inertia_scale"):
+                v = np.asarray(getattr(mods, name), dtype=float)
+                try:
+                    flat[name] = _broadcast(v, bs).reshape(N)
+                except ValueError:
+                    raise ValueError(f"mods.{name} with shape {v.shape} is not broadcastable to "
+                                     f"x.shape[:-1] = {bs}") from None
+            mods = Mods(**flat)
+        ms, Is = as_mods(mods, N)
+        return _k.as_arg(ms), _k.as_arg(Is)
+
+    @staticmethod
+    def _wind(wind, bs, N):
+        if wind is None:
+            return _NO_WIND, False
+        w = _pairs("wind", wind, "(W_x forward, W_z down)", bs, N)
+        if not np.isfinite(w).all():
+            raise ValueError("wind must be finite")
+        return _k.as_arg(w), True
+
+    @staticmethod
+    def _times(t, bs, N, name="t"):
+        ta = np.asarray(t, dtype=float)
+        try:
+            return np.ascontiguousarray(_broadcast(ta, bs).reshape(N))
+        except ValueError:
+            raise ValueError(f"{name} with shape {ta.shape} is not broadcastable to "
+                             f"x.shape[:-1] = {bs}") from None
+
+    def _eval(self, t, x, u, wind, mods, deriv):
+        x = check_state(x, 4, self.state_names)
         bs = x.shape[:-1]
-        X = x.reshape(-1, 4)
-        t = _per_member(t, "t", bs)
-        A = _per_member(A_sx, "A_sx", bs, default=self._A0, lo=A_SX_RANGE_DEG[0],
-                        hi=A_SX_RANGE_DEG[1])
-        rz = _per_member(r_sh_z, "r_sh_z", bs, default=self._rz0, lo=-R_SH_Z_MAX,
-                         hi=R_SH_Z_MAX, closed=True)
-        u, w = X[:, 0], X[:, 1]
-        if wind is not None:
-            wind = np.asarray(wind, dtype=float)
-            if wind.ndim == 0 or wind.shape[-1] != 2:
-                raise ValueError(f"wind must have shape (..., 2) = (W_x forward, W_z down), got "
-                                 f"{wind.shape}")
-            if not np.all(np.isfinite(wind)):
-                raise ValueError("wind must be finite")
-            try:
-                wind = np.broadcast_to(wind, bs + (2,)).reshape(-1, 2)
-            except ValueError:
-                raise ValueError(f"wind with shape {wind.shape} is not broadcastable to "
-                                 f"x.shape[:-1] + (2,) = {bs + (2,)}") from None
-            wx, wz = body_wind(X[:, 3], wind)
-            u, w = u - wx, w - wz
-        return x, X, t, A, rz, u, w
+        N = math.prod(bs)
+        X = _k.as_arg(x.reshape(N, 4))
+        slots = _k.as_arg(self._slots(self._times(t, bs, N)), np.int64)
+        A, rz = self._inputs(x, u, bs, N)
+        W, has_wind = self._wind(wind, bs, N)
+        ms, Is = self._mods(mods, bs, N)
+        F = np.empty((N, 4))
+        L = np.empty((N, 3))
+        J = np.empty((N if deriv else 1, 4, 4))
+        dL = np.empty((N if deriv else 1, 3, 3))
+        _k.f_batch(self._tables.arrays, self._par, slots, X, A, rz, ms, Is, W, has_wind, deriv,
+                   F, J, L, dL)
+        return bs, F, L, J, dL
 
-    # ------------------------------------------------------------------ evaluation
-    def _loads_flat(self, t, A, X, rz, u, w):
-        """(3, N) body loads; t, A, rz floats or flat (N,) arrays."""
-        N = len(X)
-        if N == 0:
-            return np.empty((3, 0))
-        q = X[:, 2]
-        # make sure all shape tables exist (built in this thread)
-        if isinstance(t, np.ndarray):
-            ut, tinv = np.unique(t, return_inverse=True)
-            slots = self._tables.slots(ut)
-            sg_all = slots[tinv]
-            slot = None
-        else:
-            slot = int(self._tables.slots(np.array([t]))[0])
-            sg_all = None
-        nt = self.n_threads
-        if nt > 1 and N >= 2 * self.thread_min:
-            nt = min(nt, N // self.thread_min)
-            bounds = np.linspace(0, N, nt + 1).astype(int)
-            parts = [slice(bounds[i], bounds[i + 1]) for i in range(nt)]
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(self.n_threads)
-
-            def sub(v, sl):
-                return v[sl] if isinstance(v, np.ndarray) else v
-
-            futs = [self._pool.submit(self._chunk, self._kernels[i], sub(t, sl), slot,
-                                      sub(sg_all, sl) if sg_all is not None else None,
-                                      sub(A, sl), u[sl], w[sl], q[sl], sub(rz, sl))
-                    for i, sl in enumerate(parts)]
-            return np.concatenate([f.result() for f in futs], axis=1)
-        return self._chunk(self._kernels[0], t, slot, sg_all, A, u, w, q, rz)
-
-    def _chunk(self, kern, t, slot, sg, A, u, w, q, rz):
-        N = len(q)
-        t_arr, A_arr = isinstance(t, np.ndarray), isinstance(A, np.ndarray)
-        inv = None
-        if not t_arr and not A_arr:
-            tg, Ag, key = np.array([t]), np.array([A]), (t, A)
-        else:
-            tg = t if t_arr else np.full(N, t)
-            Ag = A if A_arr else np.full(N, A)
-            if self.dedupe and N > 1:
-                keyv = (tg + 1j * Ag) if (t_arr and A_arr) else (tg if t_arr else Ag)
-                uk, uinv = np.unique(keyv, return_inverse=True)
-                if len(uk) <= N // 2:
-                    first = np.zeros(len(uk), dtype=np.intp)
-                    first[uinv[::-1]] = np.arange(N - 1, -1, -1)
-                    tg, Ag, inv = tg[first], Ag[first], uinv.reshape(-1)
-                    if sg is not None:
-                        sg = sg[first]
-            key = (t if not t_arr else t.tobytes(), A if not A_arr else A.tobytes())
-        geo = kern.geometry(key, slot, sg, tg, Ag)
-        return kern.loads(geo, inv, u, w, q, rz)
-
-    def loads(self, t, x, A_sx=None, r_sh_z=None, wind=None) -> np.ndarray:
-        """Body-axis aerodynamic loads (F_x' [N] forward, F_z' [N] down, M_y' [N m] nose-up).
+    # ------------------------------------------------------------------ Flier API
+    def f(self, t, x, u=None, *, wind=None, mods=None) -> np.ndarray:
+        """State derivative dx/dt (spec §3), shape of ``x``.
 
         Parameters
         ----------
@@ -771,109 +290,209 @@ class ActuatedBird:
             Time [s], broadcastable to ``x.shape[:-1]``.
         x : array (..., 4)
             States (u, w, q, theta): inertial velocity in body axes [m/s], pitch rate [rad/s],
-            pitch angle [rad].
-        A_sx : float or array, optional
-            Shoulder flapping amplitude [deg] in (0, 90), per member; default: the params'.
-        r_sh_z : float or array, optional
-            Shoulder z_w offset from the CG [m] in [-0.2, 0.2]; default ``params.r_sh_z``.
+            pitch angle [rad]. Non-finite members give non-finite derivatives.
+        u : array (..., 2), optional
+            Inputs (A_sx [rad] in (0, pi/2), r_sh_z [m] in [-0.2, 0.2]); None: :attr:`u_nominal`.
         wind : array (..., 2), optional
-            Inertial wind (W_x forward, W_z down) [m/s] per member.
-
-        Returns
-        -------
-        ndarray, shape x.shape[:-1] + (3,)
+            Inertial wind (W_x forward, W_z down) [m/s].
+        mods : Mods or dict, optional
+            Multiplicative ``mass_scale`` and ``inertia_scale`` (> 0) per member.
         """
-        x, X, t, A, rz, u, w = self._inputs(t, x, A_sx, r_sh_z, wind)
-        L = self._loads_flat(t, A, X, rz, u, w)
-        return L.T.reshape(x.shape[:-1] + (3,))
-
-    def f(self, t, x, A_sx=None, r_sh_z=None, wind=None, mass_scale=None,
-          inertia_scale=None) -> np.ndarray:
-        """State derivative dx/dt (spec §3) with per-member actions and disturbances.
-
-        Parameters are those of :meth:`loads`, plus ``mass_scale`` and ``inertia_scale``
-        (float or array broadcastable to ``x.shape[:-1]``, > 0): the body mass and pitch inertia
-        are ``params.body.mass * mass_scale`` and ``params.body.I_yy * inertia_scale``.
-
-        Returns
-        -------
-        ndarray, shape of ``x``
-        """
-        x, X, t, A, rz, u, w = self._inputs(t, x, A_sx, r_sh_z, wind)
-        bs = x.shape[:-1]
-        ms = _per_member(mass_scale, "mass_scale", bs, default=1.0, positive=True)
-        Is = _per_member(inertia_scale, "inertia_scale", bs, default=1.0, positive=True)
-        L = self._loads_flat(t, A, X, rz, u, w)
-        return self.rhs(X, L.T, ms, Is).reshape(x.shape)
+        bs, F, _, _, _ = self._eval(t, x, u, wind, mods, False)
+        return F.reshape(bs + (4,))
 
     __call__ = f
 
-    def rhs(self, x, loads, mass_scale=1.0, inertia_scale=1.0) -> np.ndarray:
-        """Equations of motion (spec §3) for given body loads (..., 3) = (F_x', F_z', M_y').
+    def f_and_dfdx(self, t, x, u=None, *, wind=None, mods=None):
+        """(dx/dt (..., 4), df/dx (..., 4, 4)) from one kernel evaluation: the exact analytic
+        stability matrix (spec §11), with the theta column a wind adds."""
+        bs, F, _, J, _ = self._eval(t, x, u, wind, mods, True)
+        return F.reshape(bs + (4,)), J.reshape(bs + (4, 4))
 
-        du/dt = -q w - g sin(th) + F_x'/(m s_m), dw/dt = q u + g cos(th) + F_z'/(m s_m),
-        dq/dt = M_y'/(I_yy s_I), dth/dt = q.
+    def loads(self, t, x, u=None, *, wind=None) -> np.ndarray:
+        """Body-axis aerodynamic loads (F_x' [N] forward, F_z' [N] down, M_y' [N m] nose-up),
+        shape ``x.shape[:-1] + (3,)`` (arguments as :meth:`f`)."""
+        bs, _, L, _, _ = self._eval(t, x, u, wind, None, False)
+        return L.reshape(bs + (3,))
+
+    def advance(self, t0, x, u, h: float, n_steps: int, *, wind=None, mods=None) -> AdvanceResult:
+        """``n_steps`` classical RK4 steps of size ``h`` [s] from times ``t0`` (N,) and states
+        ``x`` (N, 4) with inputs ``u`` (N, 2) held (broadcastable; None: :attr:`u_nominal`).
+
+        ``wind`` (N, 2) held or (N, n_steps, 2) per step (the caller's value at each step's
+        midpoint, held over its four stages), or None. On the grid (``h`` the grid step, ``t0``
+        grid or half-grid times) the tables are used by index; otherwise they are built for the
+        off-grid stage times. A member that turns non-finite is frozen at its last finite state
+        and reported in ``ok``; nothing raises mid-batch.
         """
-        x = np.asarray(x, dtype=float)
-        L = np.asarray(loads, dtype=float)
-        u, w, q, th = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
-        g = self._g
-        m = self._m * mass_scale
-        dx = np.empty(np.broadcast_shapes(x.shape, L.shape[:-1] + (4,)))
-        dx[..., 0] = -q * w - g * np.sin(th) + L[..., 0] / m
-        dx[..., 1] = q * u + g * np.cos(th) + L[..., 1] / m
-        dx[..., 2] = L[..., 2] / (self._I * inertia_scale)
-        dx[..., 3] = q
-        return dx
+        x = check_state(x, 4, self.state_names)
+        if x.ndim != 2:
+            raise ValueError(f"x must have shape (N, 4), got {x.shape}")
+        N = len(x)
+        h = float(h)
+        if not (math.isfinite(h) and h > 0.0):
+            raise ValueError(f"h must be finite and > 0, got {h!r}")
+        n_steps = _positive_int("n_steps", n_steps, minimum=0)
+        t0 = self._times(t0, (N,), N, "t0")
+        if not np.all(np.isfinite(t0)):
+            raise ValueError("t0 must be finite")
+        slots = self._grid_slots(t0, h, n_steps)
+        if slots is not None:
+            return self._advance(slots, x, u, h, n_steps, wind, mods)
+        return self._advance_off_grid(t0, x, u, h, n_steps, wind, mods)
 
+    def advance_raw(self, t0, x, u, h: float, n_steps: int, wind, mass_scale, inertia_scale):
+        """:meth:`advance` without argument checks, for the environments' hot loop: ``t0`` (N,),
+        ``x`` (N, 4), ``u`` (N, 2), ``mass_scale``, ``inertia_scale`` (N,), ``wind``
+        (N, n_steps, 2) or None, all float64; returns ``(x, ok)`` (new arrays). Off the grid it
+        falls back to the checked :meth:`advance`."""
+        slots = self._grid_slots(t0, h, n_steps)
+        if slots is None:
+            r = self.advance(t0, x, u, h, n_steps, wind=wind,
+                             mods=Mods(mass_scale, inertia_scale))
+            return r.x, r.ok
+        X = np.array(x, dtype=np.float64, order="C")
+        ok = np.empty(len(X), dtype=np.bool_)
+        has_wind = wind is not None
+        _k.advance_batch(self._tables.arrays, self._par, slots, X, _k.as_arg(u[:, 0]),
+                         _k.as_arg(u[:, 1]), _k.as_arg(mass_scale), _k.as_arg(inertia_scale),
+                         _k.as_arg(wind) if has_wind else _NO_WIND3, has_wind, float(h),
+                         int(n_steps), ok)
+        return X, ok
+
+    def _grid_slots(self, t0, h, n_steps):
+        """Table slots (N, 2 n_steps + 1) of the RK4 stages from ``t0`` (N,) with step ``h`` if
+        ``h`` is the grid step and every ``t0`` a (half-)grid time, else None."""
+        g = self._grid
+        if g is None or abs(h - g[1]) > 1e-12 * g[1]:
+            return None
+        half = self._half_index(np.asarray(t0, dtype=float))
+        if half is None:
+            return None
+        return np.mod(half[:, None] + np.arange(2 * n_steps + 1), 2 * g[2])
+
+    def advance_grid(self, k0, x, u, n_steps: int, *, wind=None, mods=None) -> AdvanceResult:
+        """As :meth:`advance`, from grid indices ``k0`` (N,) (times t0 + k0 h, taken mod
+        n_grid) with the grid step h."""
+        if self._grid is None:
+            raise ValueError("advance_grid needs a grid: construct with n_grid or call set_grid")
+        x = check_state(x, 4, self.state_names)
+        if x.ndim != 2:
+            raise ValueError(f"x must have shape (N, 4), got {x.shape}")
+        n_steps = _positive_int("n_steps", n_steps, minimum=0)
+        k = np.asarray(k0)
+        if not np.issubdtype(k.dtype, np.integer):
+            raise ValueError(f"k0 must be integer grid indices, got dtype {k.dtype}")
+        try:
+            k = np.broadcast_to(k, (len(x),)).astype(np.int64)
+        except ValueError:
+            raise ValueError(f"k0 must broadcast to ({len(x)},), got shape {k.shape}") from None
+        if not self._grid_built:
+            self._build_grid()
+        n = self._grid[2]
+        slots = np.mod(2 * k[:, None] + np.arange(2 * n_steps + 1), 2 * n)
+        return self._advance(slots, x, u, self._grid[1], n_steps, wind, mods)
+
+    def _advance(self, slots, x, u, h, n_steps, wind, mods):
+        N = len(x)
+        A, rz = self._inputs(x, u, (N,), N)
+        ms, Is = self._mods(mods, (N,), N)
+        if wind is None:
+            W, has_wind = _NO_WIND3, False
+        else:
+            W, has_wind = _k.as_arg(rk4_advance_wind(wind, N, n_steps)), True
+            if not np.all(np.isfinite(W)):
+                raise ValueError("wind must be finite")
+        X = np.array(x, dtype=float, order="C")
+        ok = np.empty(N, dtype=bool)
+        _k.advance_batch(self._tables.arrays, self._par, _k.as_arg(slots, np.int64), X, A, rz,
+                         ms, Is, W, has_wind, h, n_steps, ok)
+        return AdvanceResult(x=X, ok=ok)
+
+    def _advance_off_grid(self, t0, x, u, h, n_steps, wind, mods):
+        """Stage times t0 + i h/2 through the float-time cache, in member chunks that fit it."""
+        N = len(x)
+        per = 2 * n_steps + 1
+        if per > self._cache_size:
+            raise ValueError(f"{per} stage times per member exceed the table cache "
+                             f"(cache_size={self._cache_size}); raise cache_size")
+        times = t0[:, None] + (0.5 * h) * np.arange(per)
+        # members sharing a start time share all stage times: chunk by distinct starts
+        ut, inv = np.unique(t0, return_inverse=True)
+        inv = inv.reshape(-1)
+        per_chunk = max(1, self._cache_size // per)
+        if len(ut) <= per_chunk:
+            return self._advance(self._tables.slots(times), x, u, h, n_steps, wind, mods)
+        A, rz = self._inputs(x, u, (N,), N)
+        ms, Is = self._mods(mods, (N,), N)
+        W = None if wind is None else rk4_advance_wind(wind, N, n_steps)
+        X = np.empty((N, 4))
+        ok = np.empty(N, dtype=bool)
+        for c in range(0, len(ut), per_chunk):
+            sel = np.flatnonzero((inv >= c) & (inv < c + per_chunk))
+            r = self._advance(self._tables.slots(times[sel]), x[sel], np.stack((A, rz), -1)[sel],
+                              h, n_steps, None if W is None else W[sel],
+                              Mods(ms[sel], Is[sel]))
+            X[sel], ok[sel] = r.x, r.ok
+        return AdvanceResult(x=X, ok=ok)
+
+    # ------------------------------------------------------------------ diagnostics
     def right_wing(self, t: float, A_sx: float | None = None) -> dict:
-        """Rotated right-wing quantities at one (t, A_sx) (wing frame W, shoulder origin).
+        """Rotated right-wing quantities at one (t, A_sx [rad]) (wing frame W, shoulder origin),
+        from the shape tables: ``line`` (n, 3) = the lifting line Lambda, and ``chat``,
+        ``normal``, ``ell``, ``v_kin`` (n/2, 3) at the element centres Lambda_0, Lambda_2, ..."""
+        A = self._u0[0] if A_sx is None else float(A_sx)
+        if not A_SX_RANGE[0] < A < A_SX_RANGE[1]:
+            raise ValueError(f"A_sx must be in (0, pi/2) rad, got {A!r}")
+        s = int(self._slots(np.array([float(t)]))[0])
+        tab = self._tables.arrays
+        n, hh = self._tables.n, self._tables.h
+        V = np.empty((3, tab[0].shape[2]))
+        Co = np.empty((3, hh))
+        _k.right_wing_batch(tab, self._par, s, A, V, Co)
+        V = V.T
+        return {"line": V[:n], "chat": V[n:n + hh], "normal": V[n + hh:n + 2 * hh],
+                "ell": V[n + 2 * hh:], "v_kin": (V[:n:2] - Co.T) * tab[4][s]}
 
-        Returns a dict with ``line`` (n, 3) = the lifting line Lambda, and ``chat``,
-        ``normal``, ``ell``, ``v_kin`` (n/2, 3) at the element centres Lambda_0, Lambda_2, ...
-        """
-        t = _per_member(t, "t", ())
-        A = _per_member(A_sx, "A_sx", (), default=self._A0, lo=A_SX_RANGE_DEG[0],
-                        hi=A_SX_RANGE_DEG[1])
-        tb = self._tables
-        n, h = tb.n, tb.h
-        s = int(tb.slots(np.array([t]))[0])
-        q0, ph, om = self._sz
-        amp = math.radians(A)
-        sz = q0 + amp * np.sin(om * np.array([t]) + ph)
-        szo = q0 + amp * np.sin(om * tb.t_o[s:s + 1] + ph)
-        V = (tb.Ct[s] @ np.array([1.0, np.cos(sz[0]), np.sin(sz[0])]))
-        V = V.reshape(3, tb.nv).T
-        Co = (tb.Cto[s] @ np.array([1.0, np.cos(szo[0]), np.sin(szo[0])]))
-        Co = Co.reshape(3, h).T
-        return {"line": V[:n], "chat": V[n:n + h], "normal": V[n + h:n + 2 * h],
-                "ell": V[n + 2 * h:], "v_kin": (V[:n:2] - Co) * tb.sod[s]}
+
+def _rebuild(params, n_grid, t0, cache_size):
+    return BirdFlier(params, n_grid=n_grid, t0=t0, cache_size=cache_size)
 
 
 # ---------------------------------------------------------------------------------------------
-# functional interface
+# deprecated interface of earlier versions (degrees, positional actions)
 # ---------------------------------------------------------------------------------------------
-_MODELS: dict = {}
+class ActuatedBird:
+    """Deprecated: use :class:`BirdFlier` (``u = (A_sx [rad], r_sh_z)``, ``wind``/``mods``
+    keywords). Kept as a thin wrapper: ``f(t, x, A_sx_deg, r_sh_z, wind, mass_scale,
+    inertia_scale)`` with the amplitude in degrees, on the same kernel."""
 
+    def __init__(self, params: BirdParams | None = None, cache_size: int = 2048, **_ignored):
+        warnings.warn("ActuatedBird is deprecated; use flapenv.models.bird.BirdFlier "
+                      "(A_sx in radians)", DeprecationWarning, stacklevel=2)
+        self.flier = BirdFlier(params, cache_size=cache_size)
+        self.params = self.flier.params
 
-def _model_for(params) -> ActuatedBird:
-    if isinstance(params, ActuatedBird):
-        return params
-    if params is None:
-        params = BirdParams()
-    if not isinstance(params, BirdParams):
-        raise TypeError(f"params must be None, a BirdParams or an ActuatedBird, got "
-                        f"{type(params).__name__}")
-    mdl = _MODELS.get(params)
-    if mdl is None:
-        if len(_MODELS) >= 8:
-            _MODELS.pop(next(iter(_MODELS)))
-        mdl = _MODELS[params] = ActuatedBird(params)
-    return mdl
+    @property
+    def period(self) -> float:
+        return self.flier.period
 
+    def _u(self, A_sx, r_sh_z):
+        if A_sx is None and r_sh_z is None:
+            return None
+        A = self.flier.u_nominal[0] if A_sx is None else np.radians(np.asarray(A_sx, float))
+        rz = self.flier.u_nominal[1] if r_sh_z is None else np.asarray(r_sh_z, float)
+        A, rz = np.broadcast_arrays(A, rz)
+        return np.stack((A, rz), axis=-1)
 
-def f_actuated(t, x, A_sx=None, r_sh_z=None, wind=None, mass_scale=None, inertia_scale=None,
-               params=None) -> np.ndarray:
-    """dx/dt of the actuated bird, see :meth:`ActuatedBird.f`. ``params``: a BirdParams, an
-    ActuatedBird or None (defaults); models are cached per parameter set."""
-    return _model_for(params).f(t, x, A_sx, r_sh_z, wind, mass_scale, inertia_scale)
+    def f(self, t, x, A_sx=None, r_sh_z=None, wind=None, mass_scale=None, inertia_scale=None):
+        mods = None
+        if mass_scale is not None or inertia_scale is not None:
+            mods = Mods(1.0 if mass_scale is None else mass_scale,
+                        1.0 if inertia_scale is None else inertia_scale)
+        return self.flier.f(t, x, self._u(A_sx, r_sh_z), wind=wind, mods=mods)
+
+    __call__ = f
+
+    def loads(self, t, x, A_sx=None, r_sh_z=None, wind=None):
+        return self.flier.loads(t, x, self._u(A_sx, r_sh_z), wind=wind)

@@ -1,16 +1,11 @@
-"""Quasi-steady lifting-line aerodynamics of the merged wing line (spec §7-9).
+"""Geometry frames of the merged lifting line (spec §6.4-§8), numpy: the full 16-element line at
+one instant with its influence matrices, for :meth:`BirdModel.geometry` (plotting, rendering,
+diagnostics and the checks of the circulation against the full system).
 
-Split in two parts:
-
-* :func:`build_frame` — everything that depends only on time and gait (geometry at t and
-  t - delta_kin, kinematic velocity, element lengths, line directions, the Biot-Savart influence
-  matrices and, for the direct mode, the solution operator of the lifting-line system). Built once
-  per time instant and cached by :class:`FrameCache`.
-* :func:`loads_batch` — the state-dependent part, vectorised over N body states, optionally with
-  the exact forward-mode derivative w.r.t. (u, w, q).
-
-All loads here are in the wing frame W; the body-axis conversion is F_x' = -F_zw,
-F_z' = -F_yw, M_y' = M_xw (spec §2).
+No load is computed here: every load evaluation of the package runs in the compiled kernel
+(:mod:`.kernel`) on the shape tables of :mod:`.tables` (the mirror-folded equivalent of the system
+below). The parity iteration and the numpy load kernel of earlier versions live on as the test
+oracle (``tests/_bird_oracle.py``).
 """
 
 from __future__ import annotations
@@ -21,16 +16,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .lifting_line import WingBatch, WingGeometry, _cross, _dot, _norm, build_wings, merge
+from .lifting_line import WingBatch, WingGeometry, _cross, _norm, build_wings, merge
 from .params import AeroParams, DiscretisationParams, GaitParams, WingParams
 
-__all__ = ["Frame", "FrameStack", "build_frame", "build_frames", "FrameCache", "loads_batch",
-           "shed_matrix"]
+__all__ = ["Frame", "build_frame", "build_frames", "FrameCache", "shed_matrix"]
 
 
 @dataclass(frozen=True, eq=False)
 class Frame:
-    """Time-only data of one instant (wing frame W; arrays over the n elements, n = 16).
+    """Time-only geometry of one instant (wing frame W; arrays over the n elements, n = 16).
 
     Attributes
     ----------
@@ -51,18 +45,6 @@ class Frame:
         Shed strengths from element circulations, gamma = B Gamma.
     half_ca0 : ndarray (n,)
         D = 1/2 a0 c.
-    lin : ndarray (n, 3n)
-        Direct mode: [S^T | (Gx B S)^T | (Gy B S)^T] with S = (I + D K B)^{-1} D, so that
-        (U alpha) @ lin = [Gamma | v_x | v_y]. Parity mode: [(K B)^T | (Gx B)^T | (Gy B)^T], so
-        that Gamma @ lin = [w | v_x | v_y].
-    mode : str
-        Circulation mode the frame was built for.
-    M : ndarray (4, 7n)
-        With s = (1, u, w + r_sh_z q, q): s @ M = [V_perp,x | V_perp,y | V_perp,z | V_perp.chat |
-        V_perp.n | c_y | c_z] where c = V x ell (y, z components) — everything in the loads that
-        is linear in the state.
-    Wsum : ndarray (2n, 3)
-        [Gamma c_y | Gamma c_z] @ Wsum * rho = (F_yw, F_zw, M_xw about the shoulder line).
     """
 
     t: float
@@ -79,14 +61,9 @@ class Frame:
     Gy: np.ndarray
     Bmat: np.ndarray
     half_ca0: np.ndarray
-    lin: np.ndarray
-    mode: str
-    M: np.ndarray  # (4, 7n) state-linear quantities, see build_frames
-    Wsum: np.ndarray  # (2n, 3) element-force to total-load weights (without rho)
     _wb: WingBatch  # right-wing batch the instant belongs to
     _k: int  # index in _wb
     _merged: tuple  # merged points / chord / chat / normal at t
-    _packed: np.ndarray  # M, lin, Wsum, ell, half_ca0 flattened into one row
 
     @property
     def wing(self) -> WingGeometry:
@@ -100,22 +77,6 @@ class Frame:
         return np.eye(n) + self.half_ca0[:, None] * (self.K @ self.Bmat)
 
 
-_PACK_FIELDS = ("M", "lin", "Wsum", "ell", "half_ca0")
-
-
-def _pack(arrays):
-    """Copy arrays (G, ...) into one (G, P) buffer; return it and reshaped views of it."""
-    G = arrays[0].shape[0]
-    sizes = [a[0].size for a in arrays]
-    packed = np.empty((G, sum(sizes)))
-    views, o = [], 0
-    for a, sz in zip(arrays, sizes):
-        packed[:, o:o + sz] = a.reshape(G, sz)
-        views.append(packed[:, o:o + sz].reshape(a.shape))
-        o += sz
-    return packed, views
-
-
 def shed_matrix(n: int) -> np.ndarray:
     """B (n+1, n): gamma_0 = Gamma_0, gamma_k = Gamma_k - Gamma_{k-1}, gamma_n = -Gamma_{n-1}."""
     B = np.zeros((n + 1, n))
@@ -127,7 +88,7 @@ def shed_matrix(n: int) -> np.ndarray:
 
 def build_frames(ts, wing: WingParams, gait: GaitParams, disc: DiscretisationParams,
                  aero: AeroParams) -> list:
-    """Build the time-only data at the instants ``ts`` (spec §5 steps 1-4, matrices of §8).
+    """Build the geometry frames at the instants ``ts`` (spec §5 steps 1-4, matrices of §8).
 
     The geometry at every t and t - delta_kin is constructed in one vectorised pass.
     """
@@ -168,51 +129,12 @@ def build_frames(ts, wing: WingParams, gait: GaitParams, disc: DiscretisationPar
         dJy = J[:, 1:, 1] - J[:, :-1, 1]
         dl = np.sqrt(dJx * dJx + dJy * dJy)
         Kmat = Gx * (dJy / dl)[:, :, None] + Gy * (-dJx / dl)[:, :, None]
-        n = C.shape[1]
-        Bm = shed_matrix(n)
-        KB, GBx, GBy = Kmat @ Bm, Gx @ Bm, Gy @ Bm
+        Bm = shed_matrix(C.shape[1])
         half_ca0 = 0.5 * aero.lift_slope * chord
-        if aero.circulation == "direct":
-            eye = np.eye(n)
-            S = np.linalg.solve(eye + half_ca0[:, :, None] * KB, half_ca0[:, :, None] * eye)
-            lin = np.concatenate((S, GBx @ S, GBy @ S), axis=1).transpose(0, 2, 1)
-        else:
-            lin = np.concatenate((KB, GBx, GBy), axis=1).transpose(0, 2, 1)
-        lin = np.ascontiguousarray(lin)
-        # State-linear quantities (spec §7): with s = (1, u, w + r_sh_z q, q) every component of
-        # V, V_perp = V - ell (ell . V), a = V_perp . chat, b = V_perp . n and the force factors
-        # c_y = V_z ell_x - V_x ell_z, c_z = V_x ell_y - V_y ell_x is s @ M. Basis fields:
-        # V(1) = -v_kin, V(u) = e_z, V(w) = e_y, V(q) = (0, C_z, -C_y) (shoulder at the origin).
-        G = len(sel)
-        basis = np.zeros((G, 4, n, 3))
-        basis[:, 0] = -v_kin
-        basis[:, 1, :, 2] = 1.0
-        basis[:, 2, :, 1] = 1.0
-        basis[:, 3, :, 1] = C[:, :, 2]
-        basis[:, 3, :, 2] = -C[:, :, 1]
-        el = ell[:, None]
-        Pb = basis - el * _dot(el, basis)[..., None]
-        M = np.concatenate((
-            Pb[..., 0], Pb[..., 1], Pb[..., 2],
-            _dot(Pb, chat[:, None]), _dot(Pb, normal[:, None]),
-            basis[..., 2] * el[..., 0] - basis[..., 0] * el[..., 2],
-            basis[..., 0] * el[..., 1] - basis[..., 1] * el[..., 0],
-        ), axis=2)  # (G, 4, 7n)
-        # totals: L = [Gamma c_y | Gamma c_z] @ Wsum, moment about the shoulder-frame origin
-        rds = ds  # rho is applied in the kernel
-        Wsum = np.zeros((G, 2 * n, 3))
-        Wsum[:, :n, 0] = rds
-        Wsum[:, :n, 2] = -C[:, :, 2] * rds
-        Wsum[:, n:, 1] = rds
-        Wsum[:, n:, 2] = C[:, :, 1] * rds
-        # kernel data packed in one row per instant (cheap per-state gathering, FrameStack)
-        packed, views = _pack((M, lin, Wsum, ell, half_ca0))
-        M, lin, Wsum, ell, half_ca0 = views
         for g, k in enumerate(sel):
             frames[k] = Frame(
                 float(ts[k]), C[g], J[g], v_kin[g], chord[g], chat[g], normal[g], ell[g], ds[g],
-                Kmat[g], Gx[g], Gy[g], Bm, half_ca0[g], lin[g], aero.circulation,
-                M[g], Wsum[g], wb, int(k), (mg[g], mc[g], mch[g], mn[g]), packed[g])
+                Kmat[g], Gx[g], Gy[g], Bm, half_ca0[g], wb, int(k), (mg[g], mc[g], mch[g], mn[g]))
     return frames
 
 
@@ -241,13 +163,9 @@ def build_frame(t: float, wing: WingParams, gait: GaitParams, disc: Discretisati
 
 
 class FrameCache:
-    """LRU cache of :class:`Frame` objects keyed by the exact float time.
+    """LRU cache of geometry :class:`Frame` objects keyed by the exact float time."""
 
-    One cache serves every parameter set sharing (wing, gait, discretisation, aero): the frames do
-    not depend on the body constants or on the shoulder offset.
-    """
-
-    def __init__(self, wing, gait, disc, aero, maxsize: int = 2048):
+    def __init__(self, wing, gait, disc, aero, maxsize: int = 256):
         self.wing, self.gait, self.disc, self.aero = wing, gait, disc, aero
         self.maxsize = int(maxsize)
         self._d: OrderedDict = OrderedDict()
@@ -297,218 +215,3 @@ class FrameCache:
     def info(self) -> dict:
         return {"size": len(self._d), "maxsize": self.maxsize, "hits": self.hits,
                 "misses": self.misses}
-
-
-# ---------------------------------------------------------------------------------------------
-# circulation
-# ---------------------------------------------------------------------------------------------
-def _mm(a, B):
-    """a @ B for one shared matrix B (k, m), or per-state matrices B (N, k, m) with a (N, k)
-    or (N, d, k)."""
-    if B.ndim == 2 or a.ndim == 3:
-        return a @ B
-    return (a[:, None, :] @ B)[:, 0, :]
-
-
-class FrameStack:
-    """Per-state stack of frames (leading axis N) for evaluating states at distinct times in one
-    vectorised kernel call. Has the attributes of :class:`Frame` used by :func:`loads_batch`."""
-
-    stacked = True
-
-    def __init__(self, frames, index=None):
-        f0 = frames[0]
-        self.mode = f0.mode
-        pk = np.stack([f._packed for f in frames])
-        if index is not None:
-            pk = pk[index]
-        N, o = len(pk), 0
-        for name in _PACK_FIELDS:
-            ref = getattr(f0, name)
-            setattr(self, name, pk[:, o:o + ref.size].reshape((N,) + ref.shape))
-            o += ref.size
-        self.ell_c = tuple(self.ell[..., k] for k in range(3))
-
-
-def _parity_iteration(fr: Frame, U, alpha, dg, tol, max_passes, relax):
-    """The authors' relaxed fixed point, batched over states with per-state stopping (spec §8).
-
-    Gamma^(0) = 0; pass m computes the downwash of Gamma^(m-1), Gamma_new = relax Gamma~ +
-    (1 - relax) Gamma^(m-1) and eps = mean|Gamma^(m-1) - Gamma_new| / mean|Gamma_new|; it stops
-    (keeping Gamma^(m-1)) if eps grew, else accepts Gamma_new and stops when eps <= tol or after
-    ``max_passes``. The induced velocity returned is the one of the last pass, i.e. of
-    Gamma^(m-1) (one iterate behind on a normal exit).
-
-    All states iterate in lockstep (the iteration of a state does not depend on the others); each
-    state's result is recorded at its own stopping pass. If ``dg`` = d(U alpha) (N, 3, n) is given,
-    the tangents are propagated through the same passes (exact derivative at fixed pass count).
-
-    Returns Gamma, v_x, v_y (N, n), passes (N,), and the tangents (dGamma, dv_x, dv_y) or None.
-    """
-    N, n = U.shape
-    KBT = fr.lin[..., :n]
-    GBT = fr.lin[..., n:]
-    hc = fr.half_ca0
-    half_Uca0 = hc * U
-    keep = 1.0 - relax
-    gam = np.zeros((N, n))
-    g_out = np.zeros((N, n))
-    gprev_out = np.zeros((N, n))
-    eps_prev = np.full(N, np.inf)
-    active = np.ones(N, dtype=bool)
-    passes = np.zeros(N, dtype=int)
-    tangent = dg is not None
-    if tangent:
-        dgam = np.zeros(dg.shape)
-        dg_out = np.zeros(dg.shape)
-        dgprev_out = np.zeros(dg.shape)
-    for m in range(1, max_passes + 1):
-        w = _mm(gam, KBT)
-        g_new = relax * (half_Uca0 * (alpha - w / U)) + keep * gam
-        with np.errstate(invalid="ignore", divide="ignore"):
-            # ratio of means = ratio of sums (same n)
-            eps = np.abs(gam - g_new).sum(axis=1) / np.abs(g_new).sum(axis=1)
-        reject = eps > eps_prev
-        stop = reject | ~(eps > tol)
-        if m == max_passes:
-            stop[:] = True
-        stop &= active
-        if tangent:
-            hce = hc[:, None] if hc.ndim == 2 else hc
-            dg_new = relax * (hce * dg - hce * _mm(dgam, KBT)) + keep * dgam
-        if stop.any():
-            acc = (stop & ~reject)[:, None]
-            g_out[stop] = np.where(acc, g_new, gam)[stop]
-            gprev_out[stop] = gam[stop]
-            passes[stop] = m
-            if tangent:
-                dg_out[stop] = np.where(acc[:, :, None], dg_new, dgam)[stop]
-                dgprev_out[stop] = dgam[stop]
-            active &= ~stop
-            if not active.any():
-                break
-        eps_prev = eps
-        gam = g_new
-        if tangent:
-            dgam = dg_new
-    v = _mm(gprev_out, GBT)
-    if tangent:
-        dv = _mm(dgprev_out, GBT)
-        return g_out, v[:, :n], v[:, n:], passes, (dg_out, dv[..., :n], dv[..., n:])
-    return g_out, v[:, :n], v[:, n:], passes, None
-
-
-# ---------------------------------------------------------------------------------------------
-# state-dependent kernel
-# ---------------------------------------------------------------------------------------------
-def loads_batch(fr: Frame, X: np.ndarray, r_sh_z: float, rho: float, aero: AeroParams,
-                derivative: bool = False, details: bool = False):
-    """Wing-frame loads (F_yw, F_zw, M_xw) for states X (N, 4) at one frame.
-
-    Parameters
-    ----------
-    derivative : bool
-        Also return dL (N, 3, 3) = d(F_yw, F_zw, M_xw)/d(u, w, q), exact for the implemented
-        circulation model (forward mode through the direct solve, or through the same number of
-        parity passes).
-    details : bool
-        Also return a dict of per-element intermediate quantities.
-
-    Returns
-    -------
-    L : ndarray (N, 3)
-    dL : ndarray (N, 3, 3) or None
-    info : dict or None
-    """
-    stacked = getattr(fr, "stacked", False)
-    M = fr.M
-    n = M.shape[-1] // 7
-    # d(s)/d(u, w, q) with s = (1, u, w + r q, q): rows of M3 are the directional derivatives
-    M3 = M[..., 1:, :]
-    if r_sh_z != 0.0:
-        M3 = M3.copy()
-        M3[..., 2, :] += r_sh_z * M[..., 2, :]
-    if stacked:
-        lin_part = (X[:, None, :3] @ M3)[:, 0, :] + M[:, 0, :]
-        lx, ly, lz = fr.ell_c
-    else:
-        lin_part = X[:, :3] @ M3
-        lin_part += M[0]
-        lx, ly, lz = fr.ell[:, 0], fr.ell[:, 1], fr.ell[:, 2]
-    P3 = lin_part[:, :3 * n].reshape(-1, 3, n)
-    a = lin_part[:, 3 * n:4 * n]
-    b = lin_part[:, 4 * n:5 * n]
-    U = np.sqrt(np.einsum("ikn,ikn->in", P3, P3))
-    alpha = np.arctan2(b, a)
-    g = U * alpha
-
-    passes = None
-    dsol = None
-    if derivative:
-        da = M3[..., 3 * n:4 * n]
-        db = M3[..., 4 * n:5 * n]
-        if stacked:
-            dP3 = M3[..., :3 * n].reshape(-1, 3, 3, n)
-            dU = np.einsum("ikn,ijkn->ijn", P3, dP3) / U[:, None]
-        else:
-            dP3 = M3[:, :3 * n].reshape(3, 3, n)
-            dU = np.einsum("ikn,jkn->ijn", P3, dP3) / U[:, None]
-        dalpha = (a[:, None] * db - b[:, None] * da) / (a * a + b * b)[:, None]
-        dg = alpha[:, None] * dU + U[:, None] * dalpha  # (N, 3, n)
-    if fr.mode == "direct":
-        out = _mm(g, fr.lin)
-        gam, vx, vy = out[:, :n], out[:, n:2 * n], out[:, 2 * n:]
-        if derivative:
-            dout = dg @ fr.lin
-            dsol = (dout[..., :n], dout[..., n:2 * n], dout[..., 2 * n:])
-    else:
-        gam, vx, vy, passes, dsol = _parity_iteration(
-            fr, U, alpha, dg if derivative else None, aero.circulation_tol,
-            aero.circulation_max_passes, aero.relaxation)
-
-    # F_i = rho Gamma_i ((V_i + v_i) x ell_i) ds_i; v has no z_w component
-    cy = lin_part[:, 5 * n:6 * n] - vx * lz
-    cz = lin_part[:, 6 * n:] + vx * ly - vy * lx
-    GC = np.empty((X.shape[0], 2 * n))
-    np.multiply(gam, cy, out=GC[:, :n])
-    np.multiply(gam, cz, out=GC[:, n:])
-    L = _mm(GC, fr.Wsum)
-    L *= rho
-    L[:, 2] -= r_sh_z * L[:, 0]  # lever arm r_z = C_z + r_sh_z
-
-    dL = None
-    if derivative:
-        dgam, dvx, dvy = dsol
-        if stacked:
-            lxe, lye, lze = lx[:, None], ly[:, None], lz[:, None]
-        else:
-            lxe, lye, lze = lx, ly, lz
-        dcy = M3[..., 5 * n:6 * n] - dvx * lze
-        dcz = M3[..., 6 * n:] + dvx * lye - dvy * lxe
-        dGC = np.empty((X.shape[0], 3, 2 * n))
-        ge = gam[:, None]
-        dGC[..., :n] = dgam * cy[:, None] + ge * dcy
-        dGC[..., n:] = dgam * cz[:, None] + ge * dcz
-        dL = (dGC @ fr.Wsum).transpose(0, 2, 1)  # (N, load, direction)
-        dL *= rho
-        dL[:, 2, :] -= r_sh_z * dL[:, 0, :]
-
-    info = None
-    if details:
-        if stacked:
-            raise ValueError("details are available for a single frame only")
-        u, w, q = X[:, 0:1], X[:, 1:2], X[:, 2:3]
-        ry, rz = fr.centres[:, 1], fr.centres[:, 2] + r_sh_z
-        Vx = np.broadcast_to(-fr.v_kin[:, 0], U.shape)
-        Vy = w + q * rz - fr.v_kin[:, 1]
-        Vz = u - q * ry - fr.v_kin[:, 2]
-        Wx, Wy = Vx + vx, Vy + vy
-        rds = rho * fr.ds
-        F = np.stack((rds * gam * (Wy * lz - Vz * ly), rds * gam * cy, rds * gam * cz), axis=-1)
-        info = {
-            "V": np.stack((Vx, Vy, Vz), axis=-1), "U": U, "alpha": alpha, "gamma": gam,
-            "v_induced": np.stack((vx, vy, np.zeros_like(vx)), axis=-1),
-            "F_elements": F, "Fx_w": F[..., 0].sum(axis=1), "passes": passes,
-            "lever_arm": np.stack((fr.centres[:, 0], ry, rz), axis=-1),
-        }
-    return L, dL, info

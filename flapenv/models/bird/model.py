@@ -2,6 +2,10 @@
 
 State x = (u, w, q, theta): body-axis forward and downward velocity [m/s], pitch rate [rad/s]
 (nose-up positive), pitch angle [rad] (spec §2-3). Time t [s] sets the wing phase.
+
+:class:`BirdModel` is the compiled per-member kernel of :mod:`.kernel` with the parameter set's
+own flapping amplitude and shoulder offset, for analyses at arbitrary float times (shooting,
+Floquet, sweeps): its shape tables are cached per exact float time (``prefetch`` a known grid).
 """
 
 from __future__ import annotations
@@ -13,9 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .aero import Frame, FrameCache, FrameStack, loads_batch
+from . import kernel as _k
+from .aero import Frame, FrameCache
 from .lifting_line import WingGeometry
 from .params import JACOBIAN_MODES, AeroParams, BirdParams
+from .tables import ShapeTables, shared_tables
 
 __all__ = [
     "BirdModel",
@@ -32,11 +38,10 @@ _FRAME_CACHES: OrderedDict = OrderedDict()
 _MAX_SHARED_CACHES = 8
 
 
-def _shared_cache(p: BirdParams, maxsize: int) -> FrameCache:
-    """Frame cache shared by all parameter sets with the same wing, gait, discretisation, lift
-    slope and circulation mode (frames do not depend on the body, the shoulder offset, the
-    parity tolerance or the Jacobian method)."""
-    aero = AeroParams(lift_slope=p.aero.lift_slope, circulation=p.aero.circulation)
+def _shared_geometry(p: BirdParams, maxsize: int = 256) -> FrameCache:
+    """Geometry-frame cache (:meth:`BirdModel.geometry`) shared by all parameter sets with the
+    same wing, gait, discretisation and lift slope."""
+    aero = AeroParams(lift_slope=p.aero.lift_slope)
     key = (p.wing, p.gait, p.disc, aero, maxsize)
     fc = _FRAME_CACHES.get(key)
     if fc is None:
@@ -143,22 +148,29 @@ class BirdGeometry:
         return np.eye(len(self.chord)) + self.half_ca0[:, None] * (self.K @ self.Bmat)
 
 
+_NO_WIND = np.zeros((1, 2))
+
+
 class BirdModel:
-    """Longitudinal bird model with cached time-only geometry and batched state evaluation.
+    """Longitudinal bird model: the compiled kernel (:mod:`.kernel`) with the parameter set's
+    flapping amplitude and shoulder offset, at arbitrary float times, batched over states.
 
     Parameters
     ----------
     params : BirdParams, optional
         Defaults to ``BirdParams()`` (A_sx = 42 deg, direct circulation, analytic Jacobian).
+        ``aero.circulation = "parity"`` runs the authors' relaxed iteration in the same kernel.
     cache_size : int
-        Maximum number of time instants kept in the (shared) frame cache. One full reference
-        limit-cycle solve visits ~600 distinct times.
+        Maximum number of time instants kept in the (shared) shape-table cache. One full
+        reference limit-cycle solve visits ~600 distinct times.
 
     Notes
     -----
     All public methods take ``t`` as a float or an array broadcastable to ``x.shape[:-1]`` and
-    ``x`` of shape (..., 4); they are vectorised over the batch. Distinct times are grouped, and
-    each group costs one frame lookup (or build) plus one batched state evaluation.
+    ``x`` of shape (..., 4); they are vectorised over the batch (one compiled call). The shape
+    tables (what depends only on time and gait, :mod:`.tables`) are cached per exact float time
+    and shared by every parameter set with the same wing, gait up to the flapping amplitude,
+    discretisation and lift slope (e.g. all points of an amplitude or stability-margin sweep).
     Methods ``f``/``dfdx`` accept and ignore a third argument ``p`` so that the bound methods
     satisfy the project's ``f(t, x, p)`` convention.
     """
@@ -172,14 +184,17 @@ class BirdModel:
             raise ValueError(f"cache_size must be a positive int, got {cache_size!r}")
         self.params = params
         self._cache_size = cache_size
-        self._frames = _shared_cache(params, cache_size)
+        self._tables: ShapeTables = shared_tables(params, cache_size)
+        self._frames = _shared_geometry(params)
+        self._par = _k.pack_params(params)
+        self._A = params.gait.shoulder_z.amplitude
         b = params.body
-        self._m, self._I, self._g, self._rho = b.mass, b.I_yy, b.g, b.rho
+        self._m, self._I, self._g = b.mass, b.I_yy, b.g
         self._rz = params.r_sh_z
 
     # ------------------------------------------------------------------ internals
     def __reduce__(self):
-        # pickle the parameters only; the frame cache is rebuilt on demand in the new process
+        # pickle the parameters only; the tables are rebuilt on demand in the new process
         return (BirdModel, (self.params, self._cache_size))
 
     def __repr__(self):
@@ -187,28 +202,29 @@ class BirdModel:
                f"circulation={self.params.aero.circulation!r})"
 
     def frame(self, t: float) -> Frame:
-        """Cached time-only data at ``t`` (built on first use)."""
+        """Cached geometry frame at ``t`` (full merged line, numpy; see :meth:`geometry`)."""
         t = float(t)
         if not math.isfinite(t):
             raise ValueError(f"t must be finite, got {t!r}")
         return self._frames(t)
 
     def prefetch(self, times) -> int:
-        """Build the frames of all ``times`` not yet cached in one vectorised pass.
+        """Build the shape tables of all ``times`` not yet cached in one vectorised pass.
 
-        Optional (frames are built on demand), but ~20x cheaper per instant than on-demand builds
-        when a solver knows its time grid. Returns the number of frames built.
+        Optional (tables are built on demand), but much cheaper per instant than on-demand
+        builds when a solver knows its time grid. Returns the number of instants built.
         """
         t = np.asarray(times, dtype=float)
         if not np.all(np.isfinite(t)):
             raise ValueError("times must be finite")
-        return self._frames.prefetch(t)
+        return self._tables.prefetch(t)
 
     def cache_info(self) -> dict:
-        """Frame-cache statistics (size, maxsize, hits, misses)."""
-        return self._frames.info()
+        """Shape-table cache statistics (size, maxsize, hits, misses)."""
+        return self._tables.info()
 
     def clear_cache(self) -> None:
+        self._tables.clear()
         self._frames.clear()
 
     @staticmethod
@@ -218,72 +234,53 @@ class BirdModel:
             raise ValueError(f"x must have shape (..., 4) = (u, w, q, theta), got {x.shape}")
         return x
 
-    def _grouped(self, t, X, kernel):
-        """Apply ``kernel(frame, X_group) -> tuple of arrays`` per distinct time."""
+    def _slots(self, t, bs):
+        """Table slots (N,) of the times ``t`` broadcast to the batch shape ``bs``."""
         t_arr = np.asarray(t, dtype=float)
+        N = math.prod(bs)
         if t_arr.ndim == 0:
-            return kernel(self.frame(float(t_arr)), X)
+            tf = float(t_arr)
+            if not math.isfinite(tf):
+                raise ValueError(f"t must be finite, got {tf!r}")
+            return np.full(N, self._tables.slots(np.array([tf]))[0], dtype=np.intp)
         try:
-            tb = np.broadcast_to(t_arr, X.shape[:-1]).reshape(-1)
+            tb = np.broadcast_to(t_arr, bs).reshape(-1)
         except ValueError:
-            raise ValueError(
-                f"t with shape {t_arr.shape} is not broadcastable to x.shape[:-1] = "
-                f"{X.shape[:-1]}") from None
-        Xf = X.reshape(-1, 4)
-        ut, inv = np.unique(tb, return_inverse=True)
-        if not np.all(np.isfinite(ut)):
+            raise ValueError(f"t with shape {t_arr.shape} is not broadcastable to x.shape[:-1] = "
+                             f"{bs}") from None
+        if not np.all(np.isfinite(tb)):
             raise ValueError("t must be finite")
-        if len(ut) > 1:
-            fc = self._frames
-            missing = [tk for tk in ut.tolist() if tk not in fc]
-            if missing:
-                fc.prefetch(missing)  # one vectorised build for all missing instants
-        if len(ut) <= 1:  # one instant (or an empty batch)
-            res = kernel(self.frame(float(ut[0]) if len(ut) else 0.0), Xf)
-            return tuple(r.reshape(X.shape[:-1] + r.shape[1:]) for r in res)
-        if len(Xf) <= 4 * len(ut):
-            # few states per instant: gather per-state frame data, one vectorised kernel call
-            fs = FrameStack([self._frames(t) for t in ut.tolist()], inv.reshape(-1))
-            res = kernel(fs, Xf)
-            return tuple(r.reshape(X.shape[:-1] + r.shape[1:]) for r in res)
-        order = np.argsort(inv, kind="stable")
-        bounds = np.searchsorted(inv[order], np.arange(len(ut) + 1))
-        outs = None
-        for k, tk in enumerate(ut):
-            idx = order[bounds[k]:bounds[k + 1]]
-            res = kernel(self.frame(float(tk)), Xf[idx])
-            if outs is None:
-                outs = tuple(np.empty((len(Xf),) + r.shape[1:]) for r in res)
-            for o, r in zip(outs, res):
-                o[idx] = r
-        return tuple(o.reshape(X.shape[:-1] + o.shape[1:]) for o in outs)
+        return self._tables.slots(tb)
 
-    def _wing_loads(self, fr, X, derivative=False):
-        Xf = X.reshape(-1, 4)
-        L, dL, _ = loads_batch(fr, Xf, self._rz, self._rho, self.params.aero, derivative)
-        sh = X.shape[:-1]
-        if derivative:
-            return L.reshape(sh + (3,)), dL.reshape(sh + (3, 3))
-        return (L.reshape(sh + (3,)),)
-
-    @staticmethod
-    def _to_body(Lw):
-        """(F_yw, F_zw, M_xw) -> (F_x', F_z', M_y')."""
-        out = np.empty_like(Lw)
-        out[..., 0] = -Lw[..., 1]
-        out[..., 1] = -Lw[..., 0]
-        out[..., 2] = Lw[..., 2]
-        return out
-
-    def _rhs(self, x, Lb):
-        u, w, q, th = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
-        m, g = self._m, self._g
-        dx = np.empty(x.shape)
-        dx[..., 0] = -q * w - g * np.sin(th) + Lb[..., 0] / m
-        dx[..., 1] = q * u + g * np.cos(th) + Lb[..., 1] / m
-        dx[..., 2] = Lb[..., 2] / self._I
-        dx[..., 3] = q
-        return dx
+    def _eval(self, t, x, deriv):
+        """(F, L, J, dL) of states x at times t (J, dL None unless ``deriv``), shaped like x."""
+        bs = x.shape[:-1]
+        X = _k.as_arg(x.reshape(-1, 4))
+        N = len(X)
+        slots = _k.as_arg(self._slots(t, bs), np.int64)
+        order = None
+        if N > 4 and np.any(slots[1:] < slots[:-1]):  # group equal slots: one geometry each
+            order = np.argsort(slots, kind="stable")
+            slots, X = slots[order], X[order]
+        F = np.empty((N, 4))
+        L = np.empty((N, 3))
+        J = np.empty((N if deriv else 1, 4, 4))
+        dL = np.empty((N if deriv else 1, 3, 3))
+        A = np.full(N, self._A)
+        rz = np.full(N, self._rz)
+        one = np.ones(N)
+        _k.f_batch(self._tables.arrays, self._par, slots, X, A, rz, one, one, _NO_WIND, False,
+                   deriv, F, J, L, dL)
+        if order is not None:
+            inv = np.empty_like(order)
+            inv[order] = np.arange(N)
+            F, L = F[inv], L[inv]
+            if deriv:
+                J, dL = J[inv], dL[inv]
+        if not deriv:
+            return F.reshape(bs + (4,)), L.reshape(bs + (3,)), None, None
+        return (F.reshape(bs + (4,)), L.reshape(bs + (3,)), J.reshape(bs + (4, 4)),
+                dL.reshape(bs + (3, 3)))
 
     # ------------------------------------------------------------------ public API
     def loads(self, t, x) -> np.ndarray:
@@ -291,9 +288,7 @@ class BirdModel:
 
         Returns an array of shape x.shape[:-1] + (3,). The loads do not depend on theta.
         """
-        x = self._check_x(x)
-        (Lw,) = self._grouped(t, x, lambda fr, X: self._wing_loads(fr, X))
-        return self._to_body(Lw)
+        return self._eval(t, self._check_x(x), False)[1]
 
     def load_derivatives(self, t, x):
         """Loads and their exact derivatives w.r.t. (u, w, q).
@@ -305,33 +300,67 @@ class BirdModel:
         dL : ndarray (..., 3, 3)
             dL[..., i, j] = dL_i / d(u, w, q)_j.
         """
-        x = self._check_x(x)
-        Lw, dLw = self._grouped(t, x, lambda fr, X: self._wing_loads(fr, X, True))
-        dL = np.empty_like(dLw)
-        dL[..., 0, :] = -dLw[..., 1, :]
-        dL[..., 1, :] = -dLw[..., 0, :]
-        dL[..., 2, :] = dLw[..., 2, :]
-        return self._to_body(Lw), dL
+        _, L, _, dL = self._eval(t, self._check_x(x), True)
+        return L, dL
 
     def f(self, t, x, p=None) -> np.ndarray:
         """State derivative dx/dt (spec §3), shape of ``x``. ``p`` is ignored."""
-        x = self._check_x(x)
-        (Lw,) = self._grouped(t, x, lambda fr, X: self._wing_loads(fr, X))
-        return self._rhs(x, self._to_body(Lw))
+        return self._eval(t, self._check_x(x), False)[0]
 
     __call__ = f
 
     def details(self, t: float, x) -> dict:
-        """Per-element intermediate quantities at one time for states x (N, 4) (diagnostics)."""
+        """Per-element intermediate quantities at one time for states x (N, 4) (diagnostics).
+
+        Element arrays are over the 16 elements of the merged line (left tip to right tip; the
+        kernel computes the right wing, the left wing is its mirror image): ``V`` (N, 16, 3)
+        relative air velocity, ``U`` profile speed, ``alpha`` geometric angle of attack,
+        ``gamma`` circulation, ``v_induced`` (N, 16, 3), ``F_elements`` (N, 16, 3) element forces
+        (W frame), ``Fx_w`` (N,) spanwise total, ``passes`` (N,) parity iteration passes (None in
+        direct mode), ``lever_arm`` (16, 3) from G, ``loads_body`` (N, 3).
+        """
         x = self._check_x(x)
-        X = x.reshape(-1, 4)
-        fr = self.frame(t)
-        L, _, info = loads_batch(fr, X, self._rz, self._rho, self.params.aero, details=True)
-        info["loads_body"] = self._to_body(L)
-        return info
+        X = _k.as_arg(x.reshape(-1, 4))
+        tf = float(t)
+        if not math.isfinite(tf):
+            raise ValueError(f"t must be finite, got {tf!r}")
+        s = int(self._tables.slots(np.array([tf]))[0])
+        tab = self._tables.arrays
+        h = tab[3].shape[1]
+        N = len(X)
+        det = np.empty((N, _k.N_DETAILS, h))
+        L = np.empty((N, 3))
+        passes = np.empty(N, dtype=np.int64)
+        _k.details_batch(tab, self._par, s, self._A, self._rz, X, det, L, passes)
+        V = np.empty((3, tab[0].shape[2]))
+        Co = np.empty((3, h))
+        _k.right_wing_batch(tab, self._par, s, self._A, V, Co)
+        rows = dict(zip(_k.DETAIL_ROWS, np.moveaxis(det, 1, 0)))
+        sx = np.array([-1.0, 1.0, 1.0])  # mirror image of a W-frame vector (left wing)
+
+        def line(right, vector=False):  # (N, h[, 3]) right wing -> merged line (N, 2h[, 3])
+            left = right[:, ::-1] * (sx if vector else 1.0)
+            return np.concatenate((left, right), axis=1)
+
+        def vec(*names):
+            return np.stack([rows[k] for k in names], axis=-1)
+
+        zeros = np.zeros((N, h))
+        C = V[:, 0:2 * h:2].T  # right centres, shoulder origin
+        arm = np.stack((C[:, 0] + self.params.wing.b_half, C[:, 1], C[:, 2] + self._rz), axis=-1)
+        F = line(vec("F_x", "F_y", "F_z"), True)
+        return {
+            "V": line(vec("V_x", "V_y", "V_z"), True), "U": line(rows["U"]),
+            "alpha": line(rows["alpha"]), "gamma": line(rows["gamma"]),
+            "v_induced": line(np.stack((rows["v_x"], rows["v_y"], zeros), axis=-1), True),
+            "F_elements": F, "Fx_w": F[..., 0].sum(axis=1),
+            "passes": passes if self.params.aero.circulation == "parity" else None,
+            "lever_arm": line(arm[None], True)[0], "loads_body": L,
+        }
 
     def _jac_from_derivatives(self, x, dL):
-        """Assemble the stability matrix from body-load derivatives (spec §11 / paper eq. 22)."""
+        """Assemble the stability matrix from body-load derivatives (spec §11 / paper eq. 22);
+        the same assembly as the kernel's, for the finite-difference modes."""
         u, w, q, th = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
         m, I, g = self._m, self._I, self._g
         J = np.zeros(x.shape[:-1] + (4, 4))
@@ -354,18 +383,17 @@ class BirdModel:
         ----------
         mode : {"analytic", "central", "parity"}, optional
             Overrides ``params.aero.jacobian``. ``"analytic"``: exact forward-mode derivative of
-            the loads (one batched evaluation). ``"central"``: central differences with absolute
-            steps ``fd_step*(1 + |x_j|)`` (six stencil states per input, one batched call per
-            time). ``"parity"``: the authors' forward differences with relative steps 1e-3 x_j
-            (raises ValueError if u, w or q is exactly 0).
+            the loads (the kernel's tangents, one batched evaluation). ``"central"``: central
+            differences with absolute steps ``fd_step*(1 + |x_j|)`` (six stencil states per
+            input, one batched call). ``"parity"``: the authors' forward differences with
+            relative steps 1e-3 x_j (raises ValueError if u, w or q is exactly 0).
         """
         mode = self.params.aero.jacobian if mode is None else mode
         if mode not in JACOBIAN_MODES:
             raise ValueError(f"mode must be one of {JACOBIAN_MODES}, got {mode!r}")
         x = self._check_x(x)
         if mode == "analytic":
-            _, dL = self.load_derivatives(t, x)
-            return self._jac_from_derivatives(x, dL)
+            return self._eval(t, x, True)[2]
 
         sh = x.shape[:-1]
         if mode == "central":
@@ -412,12 +440,11 @@ class BirdModel:
         Cheaper than separate :meth:`f` and :meth:`dfdx` calls when both are needed, e.g. in the
         variational equations of a monodromy computation.
         """
-        x = self._check_x(x)
-        Lb, dL = self.load_derivatives(t, x)
-        return self._rhs(x, Lb), self._jac_from_derivatives(x, dL)
+        F, _, J, _ = self._eval(t, self._check_x(x), True)
+        return F, J
 
     def geometry(self, t: float) -> BirdGeometry:
-        """Geometry at time ``t`` (see :class:`BirdGeometry`)."""
+        """Geometry at time ``t`` (see :class:`BirdGeometry`; full-gait numpy construction)."""
         fr = self.frame(t)
         r_sh = np.array([0.0, 0.0, self._rz])
         return BirdGeometry(
