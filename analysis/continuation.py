@@ -11,6 +11,9 @@ from .shooting import shoot
 
 __all__ = ["ContinuationResult", "continue_orbits"]
 
+#: Upper bound of ``max_halvings``.
+MAX_HALVINGS = 60
+
 
 class ContinuationResult(OptimizeResult):
     """Result of :func:`continue_orbits`.
@@ -58,7 +61,8 @@ def continue_orbits(
         matching ``conditions`` in ``shoot_kwargs``).
     max_halvings : int
         When the corrector fails, the step is halved up to this many times before the branch
-        is declared lost.
+        is declared lost; an integer in ``[0, MAX_HALVINGS]`` (60: a step of 2⁻⁶⁰ of the
+        interval is below double-precision resolution of ``s`` anyway).
     progress : bool
         Show a progress bar (tqdm).
     **shoot_kwargs
@@ -69,8 +73,13 @@ def continue_orbits(
     ContinuationResult
         Stops cleanly, with ``success=False`` and a message, where the branch is lost (the
         corrector does not converge even after step halving — e.g. near a fold, or where
-        periodic orbits cease to exist).
+        periodic orbits cease to exist), or when no orbit is found at the first value (then
+        ``s`` and ``solutions`` are empty). Raises only on bad input.
     """
+    if isinstance(max_halvings, bool) or not isinstance(max_halvings, (int, np.integer)) or not (
+        0 <= max_halvings <= MAX_HALVINGS
+    ):
+        raise ValueError(f"max_halvings must be an integer in [0, {MAX_HALVINGS}], got {max_halvings!r}")
     s_req = np.asarray(s_values, dtype=float)
     if s_req.ndim != 1 or s_req.size < 1 or not np.all(np.isfinite(s_req)):
         raise ValueError("s_values must be a non-empty finite 1-D sequence")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable, Optional
 
@@ -36,13 +37,24 @@ class FloquetResult:
     exponents : ndarray, complex, shape (n,)
         ``ln(μ)/T`` on the principal branch: ``Re = ln|μ|/T``, ``Im = arg(μ)/T`` with
         ``arg ∈ (−π, π]``. Exponents are defined modulo ``2πi/T``; the principal branch is the
-        one the averaged eigenvalues approach at high forcing frequency.
+        one the averaged eigenvalues approach at high forcing frequency. A zero multiplier (a
+        singular monodromy: some direction collapses within one period, or underflows) has
+        exponent ``-inf + 0j`` — infinitely fast decay, phase undefined and reported as 0 —
+        never a NaN; ``singular`` is then True.
     doubling_times : ndarray, shape (n,)
         ``ln 2 / Re(exponent)`` for growing modes, ``inf`` otherwise.
     monodromy : ndarray, shape (n, n)
     T : float
     liouville_error : float or None
-        ``|det Φ − exp(∫ tr A dt)| / exp(∫ tr A dt)`` when the trace integral is known.
+        ``|det Φ − exp(∫ tr A dt)| / exp(∫ tr A dt)`` when the trace integral is known,
+        evaluated as ``|sign(det Φ) exp(ln|det Φ| − ∫ tr A dt) − 1|`` so that it stays finite when
+        both sides underflow (``1.0`` for a singular Φ with a finite trace integral). ``None``
+        when it cannot be computed (no trace integral, a non-finite trace integral, or both
+        ``ln|det Φ|`` and the trace integral ``-inf``); ``message`` then says which.
+    singular : bool
+        The monodromy has a zero multiplier (see ``exponents``).
+    message : str
+        Empty when everything is regular; otherwise what is singular or not computable.
     """
 
     multipliers: np.ndarray
@@ -52,6 +64,8 @@ class FloquetResult:
     monodromy: np.ndarray
     T: float
     liouville_error: Optional[float] = None
+    singular: bool = False
+    message: str = ""
 
     @property
     def stable(self) -> bool:
@@ -88,14 +102,31 @@ def floquet(monodromy, T, *, trace_integral=None) -> FloquetResult:
     mu, vec = np.linalg.eig(P)
     order = np.lexsort((-mu.imag, -np.abs(mu)))
     mu, vec = mu[order], vec[:, order]
-    with np.errstate(divide="ignore"):
+    zero = mu == 0
+    notes = []
+    with np.errstate(divide="ignore", invalid="ignore"):
         expo = (np.log(np.abs(mu)) + 1j * np.angle(mu)) / T
+    if np.any(zero):
+        # complex division turns -inf + 0j into -inf + nanj: state the documented value instead
+        expo[zero] = complex(-np.inf, 0.0)
+        notes.append(f"singular monodromy: {int(np.sum(zero))} zero multiplier(s), exponent -inf")
+    with np.errstate(divide="ignore"):
         dbl = np.where(expo.real > 0, np.log(2.0) / np.where(expo.real > 0, expo.real, 1.0), np.inf)
     liou = None
     if trace_integral is not None:
-        ref = np.exp(float(trace_integral))
-        liou = float(abs(np.linalg.det(P) - ref) / ref)
-    return FloquetResult(mu, vec, expo, dbl, P, T, liou)
+        tr = float(trace_integral)
+        sign, logdet = np.linalg.slogdet(P)
+        if math.isnan(tr) or tr == np.inf:
+            notes.append(f"Liouville diagnostic not computable: trace integral is {tr}")
+        elif tr == -np.inf and logdet == -np.inf:
+            notes.append("Liouville diagnostic not computable: det Φ = 0 and exp(∫ tr A dt) = 0")
+        elif tr == -np.inf:
+            liou = math.inf
+            notes.append("Liouville diagnostic: det Φ ≠ 0 but exp(∫ tr A dt) = 0")
+        else:
+            with np.errstate(over="ignore"):
+                liou = float(abs(sign * np.exp(logdet - tr) - 1.0))
+    return FloquetResult(mu, vec, expo, dbl, P, T, liou, singular=bool(np.any(zero)), message="; ".join(notes))
 
 
 def monodromy(

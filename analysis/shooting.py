@@ -88,7 +88,8 @@ class ShootingResult(OptimizeResult):
     success : bool
         ``max |E| < tol`` was reached.
     status : int
-        0 converged, 1 iteration limit, 2 no step could reduce the residual, 3 non-finite.
+        0 converged, 1 iteration limit, 2 no step could reduce the residual, 3 non-finite
+        (at the initial guess, or while filling the nodes from an ``(n,)`` guess).
     message : str
     nit, njev : int
         Accepted LM steps and Jacobian evaluations.
@@ -115,6 +116,8 @@ class ShootingResult(OptimizeResult):
         Values of the extra conditions (means, fixed components) on the final cycle.
     steps_per_period : int
         Total RK4 steps over the period actually used (``S · m``).
+    linear_solver : str
+        ``"dense"`` or ``"sparse"``: how the LM steps were solved.
     """
 
 
@@ -139,16 +142,62 @@ def _fd_aug(F, t0, y0, t1, m, eps):
 
 
 def _initial_points(f, x_guess, t_nodes, tau, m, p, S, n):
+    """Node states from the guess: ``(S, n)`` as given, or ``(n,)`` integrated node to node.
+
+    Returns ``(points, message)``; ``message`` is not None when the vector field turned
+    non-finite while filling the nodes (the solver then reports it instead of raising).
+    """
     xg = check_state(x_guess, "x_guess")
     if xg.ndim == 1:
-        pts = np.empty((S, xg.size))
+        pts = np.full((S, xg.size), np.nan)
         pts[0] = xg
         for k in range(1, S):
-            pts[k] = rk4(f, t_nodes[k - 1], pts[k - 1], t_nodes[k - 1] + tau, m, p).x
-        return pts
+            with np.errstate(over="ignore", invalid="ignore"):
+                pts[k] = rk4(f, t_nodes[k - 1], pts[k - 1], t_nodes[k - 1] + tau, m, p).x
+            if not np.all(np.isfinite(pts[k])):
+                return pts, (
+                    f"the vector field turned non-finite while filling the nodes from the (n,) guess: "
+                    f"integrating segment {k - 1} (t = {t_nodes[k - 1]:.6g} to {t_nodes[k - 1] + tau:.6g}) "
+                    f"gives a non-finite state"
+                )
+        return pts, None
     if xg.shape != (S, n):
         raise ValueError(f"x_guess must have shape (n,) or ({S}, n), got {xg.shape}")
-    return xg.copy()
+    return xg.copy(), None
+
+
+#: ``linear_solver="auto"`` uses the dense least-squares step up to this many unknowns
+#: (``S·n + k``) and the sparse one above it.
+DENSE_MAX_UNKNOWNS = 256
+
+
+def _lm_step_dense(J, R, lam, dscale):
+    """Damped Gauss–Newton step ``min |J dz + R|² + λ |D dz|²`` by dense least squares (QR)."""
+    A = np.vstack([J, math.sqrt(lam) * np.diag(dscale)])
+    b = np.concatenate([-R, np.zeros(J.shape[1])])
+    return np.linalg.lstsq(A, b, rcond=None)[0]
+
+
+def _lm_step_sparse(J, R, lam, dscale):
+    """The same step from the sparse augmented (KKT) system
+
+    ``[[I, −J], [Jᵀ, λ D²]] [r; dz] = [R; 0]``  (``r = J dz + R``, ``Jᵀ r + λ D² dz = 0``),
+
+    factorised by SuperLU. It keeps the conditioning of ``J`` (the normal equations would square
+    it) and the block-bidiagonal (cyclic) sparsity of the multiple-shooting Jacobian, so a step
+    costs O(S) instead of the O(S³) of the dense QR.
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    M, K = J.shape
+    A = sp.bmat([[sp.identity(M, format="csc"), -J], [J.T, sp.diags(lam * dscale**2)]], format="csc")
+    rhs = np.concatenate([R, np.zeros(K)])
+    try:
+        sol = splu(A).solve(rhs)
+    except RuntimeError:  # exactly singular (λ = 0 with a rank-deficient J)
+        return np.full(K, np.nan)
+    return sol[M:]
 
 
 def shoot(
@@ -175,6 +224,7 @@ def shoot(
     theta_eps=None,
     batched_theta: bool = False,
     callback: Optional[Callable] = None,
+    linear_solver: str = "auto",
 ) -> ShootingResult:
     """Find a T-periodic orbit by multiple shooting and Levenberg–Marquardt.
 
@@ -224,6 +274,15 @@ def shoot(
         along as constant extra states) instead of two extra integrations per parameter.
     callback : callable, optional
         ``callback(iteration, points, theta, max_abs_residual)`` after each accepted step.
+    linear_solver : {"auto", "dense", "sparse"}
+        How the Levenberg–Marquardt step is solved. ``"dense"``: least squares (QR) on the
+        stacked ``[J; √λ D]``, O((S n)³) per step; ``"sparse"``: the Jacobian is kept as a
+        sparse matrix (S diagonal blocks ``Φ_k``, S identity blocks on the cyclic
+        super-diagonal, plus the condition rows and parameter columns) and the step solved from
+        the sparse augmented system, O(S) per step (``n_segments = 1000`` in well under a
+        second per iteration on a 2-state field). ``"auto"`` (default): dense up to
+        :data:`DENSE_MAX_UNKNOWNS` unknowns ``S·n + k``, sparse above; the two agree to
+        round-off.
 
     Returns
     -------
@@ -244,6 +303,8 @@ def shoot(
         raise ValueError(f"jac must be 'variational' or 'fd', got {jac!r}")
     if jac == "variational" and dfdx is None:
         raise ValueError("jac='variational' needs dfdx")
+    if linear_solver not in ("auto", "dense", "sparse"):
+        raise ValueError(f"linear_solver must be 'auto', 'dense' or 'sparse', got {linear_solver!r}")
 
     free = theta0 is not None
     if free:
@@ -282,7 +343,16 @@ def shoot(
     tsc = np.ones(k) if theta_scale is None else np.broadcast_to(np.asarray(theta_scale, float), (k,))
     th_eps = 1e-6 * np.maximum(np.abs(th0), tsc) if theta_eps is None else theta_eps
 
-    pts = _initial_points(f, x_guess, t_nodes, tau, m, p, S, n)
+    sparse = linear_solver == "sparse" or (linear_solver == "auto" and S * n + k > DENSE_MAX_UNKNOWNS)
+    pts, fill_message = _initial_points(f, x_guess, t_nodes, tau, m, p, S, n)
+    if fill_message is not None:
+        return ShootingResult(
+            success=False, status=3, message=fill_message, nit=0, njev=0,
+            residual_history=np.array([np.inf]), lam_history=np.zeros(0), points=pts, x0=pts[0].copy(),
+            theta=th0.copy() if free else None, p=p, t_nodes=t_nodes, T=T,
+            condition_values=np.full(len(conditions), np.nan), steps_per_period=S * m, n_segments=S, jac=jac,
+            linear_solver="sparse" if sparse else "dense",
+        )
     nxt = np.roll(np.arange(S), -1)
     csc = np.array([c.scale for c in conditions], dtype=float)
 
@@ -294,6 +364,12 @@ def shoot(
     fused = free and batched_theta and jac == "fd"
 
     def evaluate(points, theta, with_jac):
+        # overflow on the way to a non-finite residual is not an error here: the caller checks
+        # finiteness and reports it (status 3) or rejects the step
+        with np.errstate(over="ignore", invalid="ignore"):
+            return _evaluate(points, theta, with_jac)
+
+    def _evaluate(points, theta, with_jac):
         pp = make_p(theta) if free else p
         t_end = t_nodes + tau
         sens = None
@@ -323,6 +399,12 @@ def shoot(
             return R, fl, cvals, None
         # Jacobian with respect to the scaled unknowns z = [points / sc, theta / tsc].
         N = S * n
+        if free and sens is None:
+            sens = fd_param_sensitivity(
+                f, t_nodes, points, t_end, m, theta, make_p, eps=th_eps, trajectory=need_traj
+            )
+        if sparse:
+            return R, fl, cvals, _sparse_jacobian(fl, sens, points, theta)
         J = np.zeros((N + c_count, N + k))
         for s in range(S):
             rows = slice(s * n, (s + 1) * n)
@@ -338,10 +420,6 @@ def shoot(
                 dmean = np.einsum("jsn,jsnk->sk", grad, fl.stms[:-1]) * h / T
                 J[r, :N] = (dmean * sc[None, :]).ravel() / c.scale
         if free:
-            if sens is None:
-                sens = fd_param_sensitivity(
-                    f, t_nodes, points, t_end, m, theta, make_p, eps=th_eps, trajectory=need_traj
-                )
             J[:N, N:] = (sens.dxdp / sc[None, :, None]).reshape(N, k) * tsc[None, :]
             for i, c in enumerate(conditions):
                 if isinstance(c, MeanCondition):
@@ -350,11 +428,52 @@ def shoot(
                     J[N + i, N:] = dm * tsc / c.scale
         return R, fl, cvals, J
 
+    def _sparse_jacobian(fl, sens, points, theta):
+        """The Jacobian above as a CSR matrix: the same entries, built blockwise (no S loop)."""
+        import scipy.sparse as sp
+
+        N = S * n
+        h = tau / m
+        ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        base = np.arange(S)[:, None, None] * n
+        rows = [(base + ii).ravel(), (np.arange(S)[:, None] * n + np.arange(n)).ravel()]
+        cols = [(base + jj).ravel(), (nxt[:, None] * n + np.arange(n)).ravel()]
+        vals = [(fl.stm * sc[None, None, :] / sc[None, :, None]).ravel(), -np.ones(N)]
+        for i, c in enumerate(conditions):
+            if isinstance(c, FixedCondition):
+                rows.append(np.array([N + i]))
+                cols.append(np.array([c.node * n + c.index]))
+                vals.append(np.array([sc[c.index] / c.scale]))
+            else:
+                grad = c.gradient(fl.t[:-1], fl.xs[:-1])
+                dmean = np.einsum("jsn,jsnk->sk", grad, fl.stms[:-1]) * h / T
+                rows.append(np.full(N, N + i))
+                cols.append(np.arange(N))
+                vals.append((dmean * sc[None, :]).ravel() / c.scale)
+        if free:
+            rows.append(np.repeat(np.arange(N), k))
+            cols.append(np.tile(N + np.arange(k), N))
+            vals.append(((sens.dxdp / sc[None, :, None]).reshape(N, k) * tsc[None, :]).ravel())
+            for i, c in enumerate(conditions):
+                if isinstance(c, MeanCondition):
+                    grad = c.gradient(fl.t[:-1], fl.xs[:-1])
+                    dm = np.einsum("jsn,jsnk->k", grad, sens.stms[:-1]) * h / T
+                    rows.append(np.full(k, N + i))
+                    cols.append(N + np.arange(k))
+                    vals.append(dm * tsc / c.scale)
+        # duplicates (S = 1: Φ − I on one block) are summed by the COO -> CSR conversion
+        return sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                             shape=(N + c_count, N + k)).tocsr()
+
+    def finite(R, J):
+        Jd = J.data if sparse else J
+        return bool(np.all(np.isfinite(R)) and np.all(np.isfinite(Jd)))
+
     theta = th0.copy()
     lam = float(lam0)
     status, message = 1, f"iteration limit ({max_iter}) reached"
     R, fl, cvals, J = evaluate(pts, theta, True)
-    if not np.all(np.isfinite(R)) or not np.all(np.isfinite(J)):
+    if not finite(R, J):
         status, message = 3, "non-finite residual or Jacobian at the initial guess"
     hist = [float(np.max(np.abs(R)))]
     lams = []
@@ -365,22 +484,25 @@ def shoot(
             break
         if nit >= max_iter:
             break
-        JtJ = J.T @ J
-        dscale = np.sqrt(np.maximum(np.diag(JtJ), 1e-30 * max(1.0, np.max(np.diag(JtJ)))))
+        if sparse:
+            djj = np.asarray(J.multiply(J).sum(axis=0)).ravel()
+        else:
+            djj = np.diag(J.T @ J)
+        dscale = np.sqrt(np.maximum(djj, 1e-30 * max(1.0, np.max(djj))))
         norm0 = np.linalg.norm(R)
         accepted = False
         for _ in range(30):
-            A = np.vstack([J, math.sqrt(lam) * np.diag(dscale)])
-            b = np.concatenate([-R, np.zeros(J.shape[1])])
-            dz = np.linalg.lstsq(A, b, rcond=None)[0]
+            dz = (_lm_step_sparse if sparse else _lm_step_dense)(J, R, lam, dscale)
             new_pts = pts + (dz[: S * n].reshape(S, n) * sc[None, :])
             new_theta = theta + dz[S * n :] * tsc
             try:
-                Rn, fln, cvn, Jn = evaluate(new_pts, new_theta, True)
-                ok = np.all(np.isfinite(Rn)) and np.all(np.isfinite(Jn))
+                ok = bool(np.all(np.isfinite(dz)))
+                if ok:
+                    njev += 1
+                    Rn, fln, cvn, Jn = evaluate(new_pts, new_theta, True)
+                    ok = finite(Rn, Jn)
             except (FloatingPointError, ValueError, np.linalg.LinAlgError):
                 ok = False
-            njev += 1
             if ok and np.linalg.norm(Rn) < norm0:
                 lams.append(lam)
                 lam = lam / nu
@@ -414,6 +536,7 @@ def shoot(
         steps_per_period=S * m,
         n_segments=S,
         jac=jac,
+        linear_solver="sparse" if sparse else "dense",
     )
     if status == 3:
         return res

@@ -30,12 +30,24 @@ def evaluate_policy(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=None, 
     episodes of the summed quadratic deviation cost ``Σ_k Σ_i w_i (δx_i/s_i)²`` per decision),
     ``mean_effort`` (mean of ``a²`` over decisions and action components), ``terminated_rate``,
     and, when ``record > 0``, the first ``record`` deviation trajectories.
+    ``mean_final_deviation`` is NaN when every episode terminated (``null`` in the JSON files).
+
+    A policy with a ``check_compatible(observation_space, action_space, env_id)`` method (e.g.
+    :class:`controllers.ppo.SB3Policy`) is checked against the environment first: a model
+    trained on another environment is refused with a ValueError naming the mismatch.
     """
     env_kwargs = dict(env_kwargs or {})
     spec = gym.spec(env_id)
     steps = int(max_episode_steps or spec.max_episode_steps)
     venv = gym.make_vec(env_id, num_envs=n_episodes, vectorization_mode="vector_entry_point",
                         max_episode_steps=steps + 1, **env_kwargs)
+    check = getattr(policy, "check_compatible", None)
+    if check is not None:
+        try:
+            check(venv.single_observation_space, venv.single_action_space, env_id)
+        except ValueError:
+            venv.close()
+            raise
     core = venv.unwrapped.core
     obs, _ = venv.reset(seed=seed)
     alive = np.ones(n_episodes, bool)
@@ -50,6 +62,9 @@ def evaluate_policy(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=None, 
         act = np.asarray(act, dtype=np.float64).reshape(n_episodes, -1)
         obs, rew, term, trunc, info = venv.step(act)
         dev = info["deviation"]
+        if "final_info" in info:  # same-step autoreset: a finished member's info is the new episode's
+            done = info["_final_info"]
+            dev = np.where(done[:, None], info["final_info"]["deviation"], dev)
         q = np.sum(core.weights * (dev / core.scale) ** 2, axis=-1)
         a = np.clip(act, -1, 1)
         cost += np.where(alive, q, 0.0)
@@ -137,6 +152,9 @@ def classical_designs(alias, task, D, r_scale=None):
 
 
 def _ppo_policy(alias, ppo_dir):
+    """The PPO policy saved by ``train.py`` in ``<ppo_dir>/<alias>/`` (None when there is no
+    ``model.zip``). Refuses (FileNotFoundError / ValueError) a model without its
+    ``vecnormalize.pkl``, statistics of another model, or a model of another environment."""
     from pathlib import Path
 
     from .ppo import SB3Policy
@@ -144,8 +162,7 @@ def _ppo_policy(alias, ppo_dir):
     d = Path(ppo_dir) / alias
     if not (d / "model.zip").exists():
         return None
-    vn = d / "vecnormalize.pkl"
-    return SB3Policy.load(d / "model.zip", vn if vn.exists() else None)
+    return SB3Policy.from_run(d, env_id=ALIASES[alias])
 
 
 def main(argv=None):
@@ -169,6 +186,14 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
+    ppo_policies = {}
+    for alias in args.env:  # before the (slow) designs: refuse a bad run directory at once
+        try:
+            ppo_policies[alias] = _ppo_policy(alias, args.ppo_dir)
+        except (FileNotFoundError, ValueError) as exc:
+            ap.error(f"PPO for {alias}: {exc}")
+        if ppo_policies[alias] is None:
+            print(f"(no PPO for {alias}: {args.ppo_dir / alias / 'model.zip'} not found; run train.py first)")
 
     results, multipliers, lines = {}, {}, []
     for alias in args.env:
@@ -187,7 +212,7 @@ def main(argv=None):
             mult[name] = {"predicted": des.predicted_multipliers, "measured": mu,
                           "predicted_spectral_radius": float(np.max(np.abs(des.predicted_multipliers))),
                           "measured_spectral_radius": float(np.max(np.abs(mu))), "fixed_point_residual": resid}
-        ppo = _ppo_policy(alias, args.ppo_dir)
+        ppo = ppo_policies[alias]
         if ppo is not None:
             pols["PPO"] = ppo
         # where averaging mispredicts: higher gain (smaller R)

@@ -112,3 +112,71 @@ def test_ppo_smoke_train_save_reload_evaluate(tmp_path):
     a2, _ = SB3Policy(model, env).predict(np.zeros(10, np.float32))  # live statistics
     assert a1.shape == (2,) and np.all(np.abs(a1) <= 1)
     np.testing.assert_allclose(a1, a2, atol=1e-6)  # the saved statistics are the live ones
+
+
+# --- issue 10, point 16: controllers.evaluate refuses a PPO run it cannot evaluate faithfully ----
+def _saved_untrained(env_id, run_dir):
+    from controllers.ppo import PPOConfig, make_ppo, make_training_env, save_pair
+
+    env = make_training_env(env_id, 2, seed=0)
+    model = make_ppo(env, PPOConfig(n_envs=2, n_steps=8, batch_size=16, n_epochs=1), seed=0)
+    run_dir.mkdir(parents=True)
+    save_pair(model, env, run_dir / "model.zip")
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def ppo_runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ppo_runs")
+    _saved_untrained(flapenv.HAWKMOTH_ID, root / "ok" / "hawkmoth")
+    _saved_untrained(flapenv.BIRD_ID, root / "swapped" / "hawkmoth")  # a bird model in the hawkmoth slot
+    return root
+
+
+def test_evaluate_refuses_run_without_vecnormalize(ppo_runs, tmp_path):
+    import shutil
+
+    from controllers.evaluate import _ppo_policy, main
+
+    assert _ppo_policy("hawkmoth", ppo_runs / "ok").vn is not None
+    assert _ppo_policy("bird", ppo_runs / "ok") is None  # no bird run: PPO is left out, as before
+    d = tmp_path / "hawkmoth"
+    d.mkdir()
+    shutil.copy(ppo_runs / "ok" / "hawkmoth" / "model.zip", d / "model.zip")
+    # before: loaded without statistics and scored on raw observations
+    with pytest.raises(FileNotFoundError, match="vecnormalize.pkl"):
+        _ppo_policy("hawkmoth", tmp_path)
+    with pytest.raises(SystemExit) as ex:  # the command refuses before computing anything
+        main(["--env", "hawkmoth", "--ppo-dir", str(tmp_path)])
+    assert ex.value.code == 2
+
+
+def test_evaluate_refuses_model_of_another_env(ppo_runs):
+    from controllers.evaluate import _ppo_policy
+    from controllers.ppo import SB3Policy
+
+    # before: a numpy broadcast error deep inside the episode loop
+    with pytest.raises(ValueError, match=r"observation shape \(8,\).*HawkmothHover.*\(10,\)"):
+        _ppo_policy("hawkmoth", ppo_runs / "swapped")
+    pol = SB3Policy.load(ppo_runs / "swapped" / "hawkmoth" / "model.zip", ppo_runs / "swapped" / "hawkmoth" / "vecnormalize.pkl")
+    with pytest.raises(ValueError, match="another environment"):
+        evaluate_policy(pol, flapenv.HAWKMOTH_ID, 2, seed=0, max_episode_steps=2)
+
+
+def test_evaluator_scores_the_terminal_step_of_a_crashing_member():
+    """Same-step autoreset: at a terminal step the top-level info is the new episode's; the
+    evaluator must read final_info, so a crash shows its terminal deviation (outside the
+    envelope), not the fresh episode's near-zero one."""
+    import gymnasium as gym
+
+    from controllers.evaluate import evaluate_policy
+    from controllers.policies import ZeroPolicy
+
+    out = evaluate_policy(ZeroPolicy(2), flapenv.HAWKMOTH_ID, n_episodes=4, seed=0, record=4,
+                          env_kwargs={"perturbation": 3.0, "perturbation_direction": "unstable"})
+    assert out["terminated_rate"] == 1.0
+    bound = gym.make(flapenv.HAWKMOTH_ID).unwrapped.core.env_bound
+    traj = out["trajectories"]  # (steps, members, n), NaN after the episode ended
+    for i in range(traj.shape[1]):
+        last = traj[np.flatnonzero(np.all(np.isfinite(traj[:, i]), axis=1))[-1], i]
+        assert np.any(np.abs(last) > bound), last

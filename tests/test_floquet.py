@@ -101,3 +101,29 @@ def test_floquet_bad_monodromy(bad, match):
 def test_nonpositive_period(T):
     with pytest.raises(ValueError, match="T must be"):
         floquet(np.eye(2), T)
+
+
+@pytest.mark.parametrize("P", [np.diag([2.0, 0.0]), np.array([[0.0, 1.0], [0.0, 0.0]]),
+                               np.array([[0.5, -1.0], [1.0, 0.5]]) @ np.diag([1.0, 0.0])])
+def test_singular_monodromy_is_marked_not_nan(P):
+    # before: exponents -inf+nanj and a silent liouville_error = nan
+    fr = floquet(P, 0.5, trace_integral=-np.inf)
+    zero = fr.multipliers == 0
+    assert zero.any() and fr.singular and "singular" in fr.message
+    assert not np.isnan(fr.exponents.real).any() and not np.isnan(fr.exponents.imag).any()
+    assert np.all(fr.exponents[zero] == complex(-np.inf, 0.0))
+    assert np.all(np.isfinite(fr.exponents[~zero]))
+    # det Φ = 0 and exp(∫ tr) = 0: not computable, said so instead of nan
+    assert fr.liouville_error is None and "Liouville" in fr.message
+    # with a finite trace integral the relative error of det Φ = 0 is exactly 1
+    assert floquet(P, 0.5, trace_integral=0.3).liouville_error == 1.0
+
+
+def test_liouville_diagnostic_survives_underflow():
+    # det Φ = 1e-600 underflows, as does exp(∫ tr A): the log form stays exact
+    P = np.diag([1e-200] * 3)
+    fr = floquet(P, 1.0, trace_integral=3 * np.log(1e-200))
+    assert not fr.singular and fr.message == ""
+    assert fr.liouville_error < 1e-12
+    fr = floquet(np.eye(2), 1.0, trace_integral=np.nan)
+    assert fr.liouville_error is None and "not computable" in fr.message

@@ -136,3 +136,71 @@ def test_batched_theta_matches_separate_parameter_columns():
     np.testing.assert_allclose(b.theta, a.theta, rtol=1e-9)
     np.testing.assert_allclose(b.x0, a.x0, atol=1e-9)
     assert b.nit == a.nit
+
+
+# --- issue 10: solvers never raise on non-convergence, and scale with n_segments ---------------
+
+def _blow_up(t, x, p):  # ẋ = x³ leaves every bound in finite time (x0 = 2: at t = 1/8)
+    return x ** 3
+
+
+@pytest.mark.parametrize("guess", [[2.0], [[2.0], [3.0]]], ids=["(n,) guess", "(S, n) guess"])
+def test_non_finite_field_is_reported_not_raised(guess):
+    # before: the (n,) guess raised "x0 must be finite" while filling the nodes
+    res = shoot(_blow_up, 1.0, guess, n_segments=2, n_steps=20)
+    assert not res.success and res.status == 3 and "non-finite" in res.message
+
+
+@pytest.mark.parametrize("free", [False, True])
+def test_sparse_step_matches_dense_step(free):
+    kw = dict(n_segments=20, n_steps=400, tol=1e-10)
+    if free:  # free amplitude and bias with a fixed component and a mean: dense rows and columns in J
+        def f(t, x, p):
+            bias = np.stack([np.zeros_like(x[..., 0]), np.full_like(x[..., 0], p[1])], -1)
+            return duffing(t, x, (0.3, 1.0, 0.5, p[0], 1.2)) + bias
+        kw.update(theta0=[0.5, 0.0], make_p=lambda th: (th[0], th[1]),
+                  conditions=[FixedCondition(0, 0.5, node=3), MeanCondition(lambda t, x: x[..., 0] ** 2, target=0.4)])
+        args = (f, T_DUFF, [0.5, 0.0])
+    else:
+        args = (duffing, T_DUFF, [3.0, -2.0], P_DUFF)
+    a = shoot(*args, linear_solver="dense", **kw)
+    b = shoot(*args, linear_solver="sparse", **kw)
+    assert a.linear_solver == "dense" and b.linear_solver == "sparse"
+    assert a.success and b.success and a.nit == b.nit and a.njev == b.njev
+    np.testing.assert_allclose(b.residual_history[:-1], a.residual_history[:-1], rtol=1e-5)
+    np.testing.assert_allclose(b.points, a.points, atol=1e-10)
+    np.testing.assert_allclose(b.multipliers, a.multipliers, atol=1e-9)
+    if free:
+        np.testing.assert_allclose(b.theta, a.theta, rtol=1e-10)
+
+
+def test_many_segments_use_the_sparse_step():
+    # before: the dense step (O(S³)) took ≈ 26 s here, and minutes for a 6-state field;
+    # the sparse step takes ≈ 0.1 s. No wall-clock assert: the solver choice is checked.
+    res = shoot(duffing, T_DUFF, [3.0, -2.0], P_DUFF, n_segments=1000, n_steps=1000, tol=1e-10)
+    assert res.linear_solver == "sparse" and res.success, res.message
+    ref = shoot(duffing, T_DUFF, res.x0, P_DUFF, n_segments=1, n_steps=1000, tol=1e-12)
+    np.testing.assert_allclose(res.x0, ref.x0, atol=1e-9)
+    with pytest.raises(ValueError, match="linear_solver"):
+        shoot(duffing, T_DUFF, [3.0, -2.0], P_DUFF, linear_solver="qr")
+
+
+def test_continuation_without_orbit_at_first_value_returns_message():
+    # before: raised "x0 must be finite" from the shooting start-up
+    res = continue_orbits(_blow_up, 1.0, [2.0], [1.0, 2.0], lambda s: None, n_segments=2, n_steps=20)
+    assert not res.success and "first value" in res.message and len(res.solutions) == 0 and res.s.size == 0
+
+
+@pytest.mark.parametrize("bad", [2000, -1, 2.5, True])
+def test_continuation_max_halvings_validated(bad):
+    # before: 2000 overflowed (OverflowError) at the first failed step; -1 and 2.5 were accepted
+    with pytest.raises(ValueError, match="max_halvings"):
+        continue_orbits(lambda t, x, p: p - x ** 2, 1.0, [1.0], [1.0, -1.0], lambda s: s, n_segments=2,
+                        n_steps=20, max_halvings=bad)
+
+
+def test_continuation_stops_where_orbits_cease_with_max_halvings_60():
+    # ẋ = s − x²: the fixed point √s (a periodic orbit of any period) ceases at s = 0
+    res = continue_orbits(lambda t, x, p: p - x ** 2, 1.0, [1.0], [1.0, -1.0], lambda s: s, n_segments=2,
+                          n_steps=20, max_halvings=60)
+    assert not res.success and "branch lost" in res.message and abs(res.s[-1]) < 1e-6
