@@ -112,7 +112,10 @@ def test_pickle_round_trip(env_id):
     np.testing.assert_array_equal(o1, o2)
 
 
-def _floquet_run(env, direction, phase, beats, size=1e-6):
+def _floquet_run(env, direction, phase, beats, size=1e-4):
+    # 1e-4 (normalised) is linear to < 0.1 % in the rates, and keeps the fastest stable mode
+    # (|mu| = 0.197: 3e-4 of its start after 5 beats) above the trim cycle's residual floor
+    # (~1e-10); at 1e-6 that mode sinks into the floor and its measured rate wanders by 4 %.
     d = env.unwrapped.core.cfg.decisions_per_wingbeat
     _, info = env.reset(seed=11, options={"perturbation": size, "perturbation_direction": direction, "phase": phase})
     c0 = info["floquet_coordinates"]

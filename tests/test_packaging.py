@@ -42,3 +42,25 @@ def test_torch_is_pinned_in_constraints_not_in_dependencies():
     torch_req = [d for d in train if d.startswith("torch")]
     assert torch_req and "==" not in torch_req[0]
     assert "torch==" in (ROOT / "constraints.txt").read_text()
+
+
+def test_unwritable_numba_cache_compiles_in_memory_and_says_so_once():
+    """/proc accepts no new directories, even for root: the kernels must compile in memory."""
+    import os
+
+    code = """
+import warnings, numpy as np
+warnings.simplefilter('default')
+import gymnasium as gym, flapenv
+e = gym.make(flapenv.HAWKMOTH_ID)
+e.reset(seed=0)
+obs, *_ = e.step(np.zeros(2, np.float32))
+assert np.all(np.isfinite(obs))
+from flapenv.models import _jit
+assert not _jit.CACHE_ENABLED
+print('ok')
+"""
+    env = dict(os.environ, NUMBA_CACHE_DIR="/proc/flapenv-no-cache")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr
+    assert out.stderr.count("numba cache directory is not writable") == 1, out.stderr

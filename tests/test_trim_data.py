@@ -27,7 +27,9 @@ def test_shipped_cycle_matches_a_fresh_solve(name):
     np.testing.assert_allclose(np.sort_complex(shipped.multipliers), np.sort_complex(fresh.multipliers), atol=1e-6)
     for k, v in fresh.inputs.items():
         assert shipped.inputs[k] == pytest.approx(v, rel=1e-6, abs=1e-12)
-    assert shipped.params == fresh.params  # the full parameter record, bird included
+    # the full parameter record, bird included (its amplitude is the solve's unknown, compared above)
+    from flapenv.analyses.trim import trim_key
+    assert trim_key(name, shipped.params, shipped.inputs) == trim_key(name, fresh.params, shipped.inputs)
 
 
 @pytest.mark.parametrize("name", ["hawkmoth", "bird"])

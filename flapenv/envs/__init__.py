@@ -1,9 +1,29 @@
-"""Gymnasium environments around the models' Floquet-verified trim cycles."""
+"""Gymnasium environments around the models' Floquet-verified trim cycles.
 
-from .base import FlierEnv, FlierVectorEnv
-from .disturbances import DiscreteGust, Turbulence
-from .bird import BirdFlightEnv, BirdFlightVectorEnv
-from .hawkmoth import HawkmothHoverEnv, HawkmothHoverVectorEnv
+The env classes load lazily, so ``gym.make`` of one flier never imports (or compiles) the
+other's physics.
+"""
 
-__all__ = ["FlierEnv", "FlierVectorEnv", "DiscreteGust", "Turbulence", "HawkmothHoverEnv", "HawkmothHoverVectorEnv",
-           "BirdFlightEnv", "BirdFlightVectorEnv"]
+import importlib
+
+_LAZY = {
+    "FlierEnv": ".base", "FlierVectorEnv": ".base",
+    "DiscreteGust": ".disturbances", "Turbulence": ".disturbances",
+    "HawkmothHoverEnv": ".hawkmoth", "HawkmothHoverVectorEnv": ".hawkmoth",
+    "BirdFlightEnv": ".bird", "BirdFlightVectorEnv": ".bird",
+}
+
+__all__ = list(_LAZY)
+
+
+def __getattr__(name):
+    mod = _LAZY.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(mod, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(list(globals()) + __all__)
