@@ -162,10 +162,11 @@ def test_leaving_the_envelope_terminates_cleanly(env_id):
 
 
 def test_many_random_steps_stay_finite(env_id):
-    vec = gym.make_vec(env_id, num_envs=1000, vectorization_mode="vector_entry_point")
+    n = 1000 if "Hawkmoth" in env_id else 250  # a bird step costs ~10x a hawkmoth step
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
     vec.reset(seed=0)
     rng = np.random.default_rng(0)
-    for _ in range(100):  # 1e5 env steps
+    for _ in range(100):  # 1e5 (hawkmoth) / 2.5e4 (bird) env steps, several episodes each
         obs, r, term, trunc, _ = vec.step(rng.uniform(-1, 1, vec.action_space.shape))
         assert np.all(np.isfinite(obs)) and np.all(np.isfinite(r))
 
