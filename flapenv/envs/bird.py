@@ -169,13 +169,17 @@ def _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_
 class BirdFlightEnv(FlierEnv):
     __doc__ = "Flapping bird in level flight around its Floquet-verified limit cycle.\n" + _COMMON_DOC
     render_scale = 1.4
+    render_slow_motion = 1.0  # 4 Hz flapping reads well in real time
 
     def __init__(self, render_mode=None, *, decisions_per_wingbeat=2, perturbation=0.5,
                  perturbation_direction="random", gust=None, turbulence=None, randomize=None,
-                 amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None):
+                 amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None,
+                 render_width=600, render_height=400, render_frames_per_decision=1, render_slow_motion=None):
         task, cfg = _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
                                      perturbation, perturbation_direction, gust, turbulence, randomize)
-        super().__init__(task, cfg, render_mode)
+        super().__init__(task, cfg, render_mode, render_width=render_width, render_height=render_height,
+                         render_frames_per_decision=render_frames_per_decision,
+                         render_slow_motion=render_slow_motion)
 
 
 class BirdFlightVectorEnv(FlierVectorEnv):
