@@ -363,3 +363,24 @@ def test_info_has_success_reward_parts_and_no_complex_numbers(env_id):
     assert info["reward_effort"] == pytest.approx(-0.05 * 0.25)
     for k, val in info.items():
         assert not np.iscomplexobj(val), k
+
+
+def test_frames_inside_a_decision_and_render_settings(env_id):
+    env = gym.make(env_id, render_mode="rgb_array_list", render_frames_per_decision=5, render_width=320,
+                   render_height=200)
+    env.reset(seed=0)
+    first = env.render()
+    assert len(first) == 1 and first[0].shape == (200, 320, 3)
+    env.step(np.full(2, 0.5, np.float32))
+    frames = env.render()
+    assert len(frames) == 5 and all(f.shape == (200, 320, 3) and f.dtype == np.uint8 for f in frames)
+    assert not np.array_equal(frames[0], frames[-1])  # the wing moves inside the decision
+    u = env.unwrapped
+    assert u.metadata["render_fps"] == pytest.approx(5 / (u.core.dt * u._slow))
+    assert env.render() == []  # frames are handed out once
+    with pytest.raises(ValueError, match="render_frames_per_decision"):
+        gym.make(env_id, render_mode="rgb_array_list", render_frames_per_decision=7)
+    with pytest.raises(ValueError, match="render_width"):
+        gym.make(env_id, render_mode="rgb_array", render_width=10)
+    with pytest.raises(ValueError, match="render_mode must be None"):
+        gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", render_mode="rgb_array")

@@ -141,16 +141,33 @@ _COMMON_DOC = """
     the default 2 decisions per wingbeat; pass ``max_episode_steps`` to ``gym.make`` to change it).
 
     ## Info
-    ``phase``, ``wingbeat``, ``deviation``, ``floquet_coordinates``, ``integration_ok`` (as in
-    the hawkmoth env).
+    ``phase`` (in [0, 1)), ``wingbeat``, ``deviation`` (δx, physical units),
+    ``floquet_coordinates`` (shape (4, 2): real and imaginary parts of ``c`` with
+    ``δx = P(t) c``, ``P`` the periodic Floquet basis, so that for the linearised flow ``cᵢ``
+    grows as ``μᵢ`` per wingbeat; no complex numbers in info), and after a step
+    ``integration_ok``, ``reward_tracking`` and ``reward_effort`` (the reward's two terms) and
+    ``is_success`` (not terminated and √(Σ wᵢ (δxᵢ/sᵢ)²) ≤ 0.5: what an episode ending now
+    would count as).
+
+    ## Invalid input
+    Non-finite actions are refused with a ``ValueError`` before anything is integrated (the
+    state is unchanged); unknown reset options, out-of-range randomisation and malformed
+    disturbances raise ``ValueError``/``TypeError`` naming the argument.
 
     ## Arguments
     ``decisions_per_wingbeat=2`` (must divide 160), ``perturbation=0.5``,
     ``perturbation_direction="random"``, ``gust=None`` (vertical or horizontal 1 − cos gust),
     ``turbulence=None`` (both components), ``randomize={}`` (``{"mass": 0.1, "inertia": 0.1,
-    "root_offset": 0.005}``: relative ranges for mass and pitch inertia, metres for the shoulder
-    position), ``amplitude_range_deg=3``, ``root_range_m=0.01``, ``params``
-    (:class:`~flapenv.models.bird.BirdParams`), ``render_mode``.
+    "root_offset": 0.005}``: relative ranges in [0, 0.5] for mass and pitch inertia, metres in
+    [0, 0.02] for the shoulder position), ``amplitude_range_deg=3``, ``root_range_m=0.01``,
+    ``params`` (:class:`~flapenv.models.bird.BirdParams`), ``trim`` (a
+    :class:`~flapenv.trim.TrimCycle` solved for ``params``), ``render_mode`` (``"human"``,
+    ``"rgb_array"``, ``"rgb_array_list"``),
+    ``render_width=600``, ``render_height=400``, ``render_frames_per_decision=1`` (frames
+    inside each decision with ``render_mode="rgb_array_list"``), ``render_slow_motion``
+    (``metadata["render_fps"]`` = frames per decision / (decision interval × slow motion);
+    default ×1, real time). Parameters other than the defaults get their own trim cycle, solved
+    once and cached (``~/.cache/flapenv``; ``$FLAPENV_CACHE_DIR``).
 
     ## Version history
     * v0: initial version.

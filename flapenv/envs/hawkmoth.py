@@ -138,8 +138,17 @@ _COMMON_DOC = """
 
     ## Info
     ``phase`` (in [0, 1)), ``wingbeat``, ``deviation`` (δx, physical units),
-    ``floquet_coordinates`` (complex ``c`` with ``δx = P(t) c``, ``P`` the periodic Floquet
-    basis: for the linearised flow ``cᵢ`` grows as ``μᵢ`` per wingbeat), ``integration_ok``.
+    ``floquet_coordinates`` (shape (6, 2): real and imaginary parts of ``c`` with
+    ``δx = P(t) c``, ``P`` the periodic Floquet basis, so that for the linearised flow ``cᵢ``
+    grows as ``μᵢ`` per wingbeat; no complex numbers in info), and after a step
+    ``integration_ok``, ``reward_tracking`` and ``reward_effort`` (the reward's two terms) and
+    ``is_success`` (not terminated and √(Σ wᵢ (δxᵢ/sᵢ)²) ≤ 0.5: what an episode ending now
+    would count as).
+
+    ## Invalid input
+    Non-finite actions are refused with a ``ValueError`` before anything is integrated (the
+    state is unchanged); unknown reset options, out-of-range randomisation and malformed
+    disturbances raise ``ValueError``/``TypeError`` naming the argument.
 
     ## Arguments
     ``decisions_per_wingbeat=4`` (must divide 120), ``perturbation=0.5``,
@@ -147,8 +156,15 @@ _COMMON_DOC = """
     ``gust=None`` (``True``, a dict or a :class:`~flapenv.envs.disturbances.DiscreteGust`;
     vertical gusts only — the model restrains forward motion), ``turbulence=None`` (vertical
     component used), ``randomize={}`` (``{"mass": 0.1, "inertia": 0.1}``: relative ± ranges of
-    body mass and pitch inertia per episode), ``action_fraction=0.05``, ``params``
-    (:class:`~flapenv.models.hawkmoth.HawkmothParams`), ``render_mode``.
+    body mass and pitch inertia per episode, each in [0, 0.5]), ``action_fraction=0.05``,
+    ``params`` (:class:`~flapenv.models.hawkmoth.HawkmothParams`), ``trim`` (a
+    :class:`~flapenv.trim.TrimCycle` solved for ``params``), ``render_mode`` (``"human"``,
+    ``"rgb_array"``, ``"rgb_array_list"``),
+    ``render_width=600``, ``render_height=400``, ``render_frames_per_decision=1`` (frames
+    inside each decision with ``render_mode="rgb_array_list"``), ``render_slow_motion``
+    (``metadata["render_fps"]`` = frames per decision / (decision interval × slow motion);
+    default ×10: a 38 ms wingbeat lasts 0.38 s on screen). Parameters other than the defaults get their own trim cycle, solved once
+    and cached (``~/.cache/flapenv``; ``$FLAPENV_CACHE_DIR``).
 
     ## Version history
     * v0: initial version.
