@@ -43,6 +43,9 @@ For each theta-row variant ``<row>`` in :data:`ROWS`:
   ``KAPPA_ARGS_<row>`` (``HawkmothParams._symbol_values``); ``N_K_<row>`` of them.
 * ``values_<row>(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K, out)``: writes
   out[0:9] = M (row-major) and out[9:12] = rhs of M q'' = rhs + e_phi tau.
+* ``mrhs_<row>(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K)``: the same 12 entries
+  returned as a tuple (the RK4 loop's form).
+* ``k_tuple(K)``: K as a zero-padded tuple of ``N_K_MAX`` floats (for ``mrhs_<row>``).
 * ``full_<row>(..., K, out)``: out[0:12] as above, then the derivatives of those 12 entries
   w.r.t. :data:`DERIV_VARS` (sigma held independent of phi_dot), one block of 12 each (84).
 
@@ -98,6 +101,22 @@ def _emit_kernel(name, outs, n_k, printer):
     return lines
 
 
+def _emit_tuple_kernel(name, outs, n_k, printer):
+    """One @njit function returning the CSE'd ``outs`` as a tuple (scalars only: no buffer the
+    caller has to read back, so the RK4 loop keeps the entries in registers)."""
+    cses, reduced = hm._cse(outs)
+    args = ", ".join(_ATOM_NAMES)
+    lines = ["", "", "@njit(inline=\"always\")", f"def {name}({args}, K):"]
+    lines += [f"    K{i} = K[{i}]" for i in range(n_k)]
+    for sym, expr in cses:
+        lines.append(f"    {printer.doprint(sym)} = {printer.doprint(expr)}")
+    lines.append("    return (")
+    for expr in reduced:
+        lines.append(f"        {'0.0' if expr == 0 else printer.doprint(expr)},")
+    lines.append("    )")
+    return lines
+
+
 def _emit_kappa(name, kern, printer):
     args = list(kern._pnames)
     lines = ["", "", f"KAPPA_ARGS_{name} = {tuple(args)!r}", f"N_K_{name} = {len(kern._ks)}", "", "",
@@ -122,7 +141,16 @@ def generate_kernel_source() -> str:
         n_k = len(kern._ks)
         lines += _emit_kappa(row, kern, sprint)
         lines += _emit_kernel(f"values_{row}", kern.collected(kern._folded), n_k, kprint)
+        lines += _emit_tuple_kernel(f"mrhs_{row}", kern.collected(kern._folded), n_k, kprint)
         lines += _emit_kernel(f"full_{row}", kern.collected(kern.full_exprs()), n_k, kprint)
+    n_kmax = max(len(hm._eom_kernel(row)._ks) for row in hm.THETA_ROWS)
+    lines += ["", "", f"N_K_MAX = {n_kmax}", "", "", "@njit",
+              "def k_tuple(K):",
+              f'    """K (either row) as a tuple of N_K_MAX = {n_kmax} floats, zero-padded: a value the',
+              '    compiled loops pass around without reference counting."""',
+              "    n = K.shape[0]"]
+    lines += [f"    k{i} = K[{i}] if n > {i} else 0.0" for i in range(n_kmax)]
+    lines.append(f"    return ({', '.join(f'k{i}' for i in range(n_kmax))})")
     return "\n".join(lines) + "\n"
 
 

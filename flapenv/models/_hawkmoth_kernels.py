@@ -12,6 +12,9 @@ For each theta-row variant ``<row>`` in :data:`ROWS`:
   ``KAPPA_ARGS_<row>`` (``HawkmothParams._symbol_values``); ``N_K_<row>`` of them.
 * ``values_<row>(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K, out)``: writes
   out[0:9] = M (row-major) and out[9:12] = rhs of M q'' = rhs + e_phi tau.
+* ``mrhs_<row>(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K)``: the same 12 entries
+  returned as a tuple (the RK4 loop's form).
+* ``k_tuple(K)``: K as a zero-padded tuple of ``N_K_MAX`` floats (for ``mrhs_<row>``).
 * ``full_<row>(..., K, out)``: out[0:12] as above, then the derivatives of those 12 entries
   w.r.t. :data:`DERIV_VARS` (sigma held independent of phi_dot), one block of 12 each (84).
 
@@ -151,6 +154,85 @@ def values_paper(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K, out):
     out[9] = K11*x20*x4 + K13*sth*x17*x5 + K14*x14*x19 + K18 + x10*x14*x6 + x10*(K17*cth + K9*x13 + x9) + x16*(K10*x15 + K15*x5) + x18*(K12*sth**2*x11 + K16*cth**2) + x7*(x8 + x9)
     out[10] = K19*cphi*x21 + K20*x2 + K22*x14*x18 + K23*x14 + K24*x19 + K9*x23*x5 + x16*x22 + x17*x8
     out[11] = K27*x11*x21 + K29*cphi*sphi*x16 + K31*(cphi*cphi*cphi)*sig*sth*x23 + K36*cphi*x19 + x17*(K28*x15 + K35*x5) + x18*(K30*x4 + K32*x12) + x20*(K25*sphi**2 + K34*x11) + x22*x7 + x23*(K26*x13 + K33*cth*x11)
+
+
+@njit(inline="always")
+def mrhs_paper(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K):
+    K0 = K[0]
+    K1 = K[1]
+    K2 = K[2]
+    K3 = K[3]
+    K4 = K[4]
+    K5 = K[5]
+    K6 = K[6]
+    K7 = K[7]
+    K8 = K[8]
+    K9 = K[9]
+    K10 = K[10]
+    K11 = K[11]
+    K12 = K[12]
+    K13 = K[13]
+    K14 = K[14]
+    K15 = K[15]
+    K16 = K[16]
+    K17 = K[17]
+    K18 = K[18]
+    K19 = K[19]
+    K20 = K[20]
+    K21 = K[21]
+    K22 = K[22]
+    K23 = K[23]
+    K24 = K[24]
+    K25 = K[25]
+    K26 = K[26]
+    K27 = K[27]
+    K28 = K[28]
+    K29 = K[29]
+    K30 = K[30]
+    K31 = K[31]
+    K32 = K[32]
+    K33 = K[33]
+    K34 = K[34]
+    K35 = K[35]
+    K36 = K[36]
+    x0 = K2*sth
+    x1 = sig*sphi
+    x2 = sth*x1
+    x3 = K1*x2 + cphi*x0
+    x4 = cth*sphi
+    x5 = cphi*cth
+    x6 = K3*sig
+    x7 = phi_dot**2
+    x8 = K10*cth
+    x9 = sphi*x0
+    x10 = theta_dot**2
+    x11 = cphi**2
+    x12 = sth*x11
+    x13 = sphi*x12
+    x14 = cphi*sth
+    x15 = sphi*x14
+    x16 = phi_dot*theta_dot
+    x17 = phi_dot*w
+    x18 = sig*x17
+    x19 = sig*x7
+    x20 = sig*x16
+    x21 = sphi*x10
+    x22 = K21*sphi
+    x23 = theta_dot*w
+    return (
+        K0,
+        x3,
+        K2*x4 + K4*sth + x5*x6,
+        x3,
+        K5,
+        K6*x1,
+        K7,
+        K7,
+        K8,
+        K11*x20*x4 + K13*sth*x17*x5 + K14*x14*x19 + K18 + x10*x14*x6 + x10*(K17*cth + K9*x13 + x9) + x16*(K10*x15 + K15*x5) + x18*(K12*sth**2*x11 + K16*cth**2) + x7*(x8 + x9),
+        K19*cphi*x21 + K20*x2 + K22*x14*x18 + K23*x14 + K24*x19 + K9*x23*x5 + x16*x22 + x17*x8,
+        K27*x11*x21 + K29*cphi*sphi*x16 + K31*(cphi*cphi*cphi)*sig*sth*x23 + K36*cphi*x19 + x17*(K28*x15 + K35*x5) + x18*(K30*x4 + K32*x12) + x20*(K25*sphi**2 + K34*x11) + x22*x7 + x23*(K26*x13 + K33*cth*x11),
+    )
 
 
 @njit
@@ -504,6 +586,91 @@ def values_consistent(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K, out):
     out[11] = K24*x4 + K28*x10*x24 + K30*cphi*sphi*x19 + K32*(cphi*cphi*cphi)*sig*sth*x26 + K37*x6 + K38*cphi*x22 + K39*sth + x11*x25 + x20*(K29*x18 + K36*x5) + x21*(K31*x4 + K33*x15) + x23*(K26*x9 + K35*x10) + x26*(K27*x16 + K34*cth*x10)
 
 
+@njit(inline="always")
+def mrhs_consistent(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K):
+    K0 = K[0]
+    K1 = K[1]
+    K2 = K[2]
+    K3 = K[3]
+    K4 = K[4]
+    K5 = K[5]
+    K6 = K[6]
+    K7 = K[7]
+    K8 = K[8]
+    K9 = K[9]
+    K10 = K[10]
+    K11 = K[11]
+    K12 = K[12]
+    K13 = K[13]
+    K14 = K[14]
+    K15 = K[15]
+    K16 = K[16]
+    K17 = K[17]
+    K18 = K[18]
+    K19 = K[19]
+    K20 = K[20]
+    K21 = K[21]
+    K22 = K[22]
+    K23 = K[23]
+    K24 = K[24]
+    K25 = K[25]
+    K26 = K[26]
+    K27 = K[27]
+    K28 = K[28]
+    K29 = K[29]
+    K30 = K[30]
+    K31 = K[31]
+    K32 = K[32]
+    K33 = K[33]
+    K34 = K[34]
+    K35 = K[35]
+    K36 = K[36]
+    K37 = K[37]
+    K38 = K[38]
+    K39 = K[39]
+    x0 = K2*sth
+    x1 = sig*sphi
+    x2 = sth*x1
+    x3 = K1*x2 + cphi*x0
+    x4 = cth*sphi
+    x5 = cphi*cth
+    x6 = sig*x5
+    x7 = K2*x4 + K3*x6 + K4*sth
+    x8 = K6*x1
+    x9 = sphi**2
+    x10 = cphi**2
+    x11 = phi_dot**2
+    x12 = K11*cth
+    x13 = sphi*x0
+    x14 = theta_dot**2
+    x15 = sth*x10
+    x16 = sphi*x15
+    x17 = cphi*sth
+    x18 = sphi*x17
+    x19 = phi_dot*theta_dot
+    x20 = phi_dot*w
+    x21 = sig*x20
+    x22 = sig*x11
+    x23 = sig*x19
+    x24 = sphi*x14
+    x25 = K22*sphi
+    x26 = theta_dot*w
+    return (
+        K0,
+        x3,
+        x7,
+        x3,
+        K5,
+        x8,
+        x7,
+        x8,
+        K7*x9 + K8*x10 + K9,
+        K12*x23*x4 + K14*sth*x20*x5 + K15*x17*x22 + K19 + K3*sig*x14*x17 + x11*(x12 + x13) + x14*(K10*x16 + K18*cth + x13) + x19*(K11*x18 + K16*x5) + x21*(K13*sth**2*x10 + K17*cth**2),
+        K10*x26*x5 + K20*cphi*x24 + K21*x2 + K23*x17*x21 + K24*x17 + K25*x22 + x12*x20 + x19*x25,
+        K24*x4 + K28*x10*x24 + K30*cphi*sphi*x19 + K32*(cphi*cphi*cphi)*sig*sth*x26 + K37*x6 + K38*cphi*x22 + K39*sth + x11*x25 + x20*(K29*x18 + K36*x5) + x21*(K31*x4 + K33*x15) + x23*(K26*x9 + K35*x10) + x26*(K27*x16 + K34*cth*x10),
+    )
+
+
 @njit
 def full_consistent(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K, out):
     K0 = K[0]
@@ -731,3 +898,54 @@ def full_consistent(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K, out):
     out[81] = x32 + x35*x74 + x37*x99 + x74*x78
     out[82] = K23*x31*x74 + x43 + x45
     out[83] = cphi*x59 + x37*x60 + x47*x67 + x58 + x63
+
+
+N_K_MAX = 40
+
+
+@njit
+def k_tuple(K):
+    """K (either row) as a tuple of N_K_MAX = 40 floats, zero-padded: a value the
+    compiled loops pass around without reference counting."""
+    n = K.shape[0]
+    k0 = K[0] if n > 0 else 0.0
+    k1 = K[1] if n > 1 else 0.0
+    k2 = K[2] if n > 2 else 0.0
+    k3 = K[3] if n > 3 else 0.0
+    k4 = K[4] if n > 4 else 0.0
+    k5 = K[5] if n > 5 else 0.0
+    k6 = K[6] if n > 6 else 0.0
+    k7 = K[7] if n > 7 else 0.0
+    k8 = K[8] if n > 8 else 0.0
+    k9 = K[9] if n > 9 else 0.0
+    k10 = K[10] if n > 10 else 0.0
+    k11 = K[11] if n > 11 else 0.0
+    k12 = K[12] if n > 12 else 0.0
+    k13 = K[13] if n > 13 else 0.0
+    k14 = K[14] if n > 14 else 0.0
+    k15 = K[15] if n > 15 else 0.0
+    k16 = K[16] if n > 16 else 0.0
+    k17 = K[17] if n > 17 else 0.0
+    k18 = K[18] if n > 18 else 0.0
+    k19 = K[19] if n > 19 else 0.0
+    k20 = K[20] if n > 20 else 0.0
+    k21 = K[21] if n > 21 else 0.0
+    k22 = K[22] if n > 22 else 0.0
+    k23 = K[23] if n > 23 else 0.0
+    k24 = K[24] if n > 24 else 0.0
+    k25 = K[25] if n > 25 else 0.0
+    k26 = K[26] if n > 26 else 0.0
+    k27 = K[27] if n > 27 else 0.0
+    k28 = K[28] if n > 28 else 0.0
+    k29 = K[29] if n > 29 else 0.0
+    k30 = K[30] if n > 30 else 0.0
+    k31 = K[31] if n > 31 else 0.0
+    k32 = K[32] if n > 32 else 0.0
+    k33 = K[33] if n > 33 else 0.0
+    k34 = K[34] if n > 34 else 0.0
+    k35 = K[35] if n > 35 else 0.0
+    k36 = K[36] if n > 36 else 0.0
+    k37 = K[37] if n > 37 else 0.0
+    k38 = K[38] if n > 38 else 0.0
+    k39 = K[39] if n > 39 else 0.0
+    return (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13, k14, k15, k16, k17, k18, k19, k20, k21, k22, k23, k24, k25, k26, k27, k28, k29, k30, k31, k32, k33, k34, k35, k36, k37, k38, k39)

@@ -14,7 +14,8 @@ Calling convention (all arrays float64, C-contiguous; the Python wrappers in
   sign, 2 = σ frozen at ``IN[i, 6]`` (dσ/dφ̇ = 0).
 * ``C``: ``[m_b, m_b g, I_yb, ω, n, β_b]`` (:data:`C_LAYOUT`); ``K``: the generated constants.
 * Every function is ``njit`` through :mod:`flapenv.models._jit` (on-disk cache where writable,
-  no fastmath, no prange).
+  no fastmath, no prange). Per-member helpers that take arrays never allocate and are compiled
+  with ``_nrt=False``: no atomic reference counting of their array arguments on every call.
 * Per member ``i``: state ``X[i]`` (6) and inputs ``IN[i]`` = (t, U1, U2, w_gust, δ_m, δ_I, σ):
   time, torque amplitudes of τ = U1 cos ωt + U2 sin ωt, vertical gust [m/s, down] (the
   aerodynamics sees w − w_gust, everything else the inertial w), additive body-mass and
@@ -52,7 +53,7 @@ def _sigma(phid, mode, sig_fixed, n):
     return _TWO_OVER_PI * math.atan(n * phid), (2.0 * n / math.pi) / (1.0 + (n * phid) ** 2)
 
 
-@njit
+@njit(_nrt=False)
 def _kernel(row, full, x, wg, sig, beta_b, K, buf):
     """Generated M / rhs entries (and derivatives if ``full``) at the air-relative atoms."""
     th = x[2] + beta_b
@@ -82,7 +83,7 @@ def _inv3(a, b, c, d, e, f, g, h, i):
             C * inv_det, (b * g - a * h) * inv_det, (a * e - b * d) * inv_det)
 
 
-@njit
+@njit(_nrt=False)
 def _minv(buf, dm, dI, C):
     """M⁻¹ with the mass / inertia changes."""
     return _inv3(buf[0] + dm * C[0], buf[1], buf[2], buf[3], buf[4], buf[5],
@@ -95,7 +96,7 @@ def _torque(t, u1, u2, omega):
     return u1 * math.cos(wt) + u2 * math.sin(wt)
 
 
-@njit
+@njit(_nrt=False)
 def _field_trig(row, mode, x, sphi, cphi, sth, cth, tau, wg, dm, dI, sig_fixed, C, K, buf, out):
     """ẋ for one member given sin/cos of φ and θ' = θ + β_b: q̈ = M⁻¹ (rhs + e_φ τ)."""
     sig = _sigma(x[4], mode, sig_fixed, C[4])[0]
@@ -116,12 +117,18 @@ def _field_trig(row, mode, x, sphi, cphi, sth, cth, tau, wg, dm, dI, sig_fixed, 
     out[5] = m[6] * v0 + m[7] * v1 + m[8] * v2
 
 
-@njit
+@njit(_nrt=False)
 def _field(row, mode, x, tau, wg, dm, dI, sig_fixed, C, K, buf, out):
     """ẋ for one member and flap torque τ: q̈ = M⁻¹ (rhs + e_φ τ)."""
     th = x[2] + C[5]
     _field_trig(row, mode, x, math.sin(x[1]), math.cos(x[1]), math.sin(th), math.cos(th), tau, wg, dm, dI,
                 sig_fixed, C, K, buf, out)
+
+
+# reciprocals of the Taylor denominators of _sincos_shift: a product instead of a division per
+# term (divisions are not pipelined; 9 per shift, 6 shifts per RK4 step)
+_R6, _R20, _R42, _R72 = 1.0 / 6.0, 1.0 / 20.0, 1.0 / 42.0, 1.0 / 72.0
+_R2, _R12, _R30, _R56, _R90 = 0.5, 1.0 / 12.0, 1.0 / 30.0, 1.0 / 56.0, 1.0 / 90.0
 
 
 @njit
@@ -130,8 +137,8 @@ def _sincos_shift(s0, c0, d):
     increments of an RK4 stage (|d| <= 0.05: truncation below 1e-21), libm otherwise."""
     if abs(d) <= 0.05:
         d2 = d * d
-        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))))
-        cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))))
+        sd = d * (1.0 - d2 * _R6 * (1.0 - d2 * _R20 * (1.0 - d2 * _R42 * (1.0 - d2 * _R72))))
+        cd = 1.0 - d2 * _R2 * (1.0 - d2 * _R12 * (1.0 - d2 * _R30 * (1.0 - d2 * _R56 * (1.0 - d2 * _R90))))
     else:
         sd, cd = math.sin(d), math.cos(d)
     return s0 * cd + c0 * sd, c0 * cd - s0 * sd
@@ -180,7 +187,7 @@ def values_batch(row, mode, X, IN, C, K, out):
         _kernel(row, False, x, 0.0, sig, C[5], K, out[i])
 
 
-@njit
+@njit(_nrt=False)
 def _jac(row, mode, x, tau, wg, dm, dI, sig_fixed, C, K, buf, G, R, part, froute, J, F, Yv):
     """Exact Jacobian of one member; see :func:`jac_batch`."""
     sig, dsig = _sigma(x[4], mode, sig_fixed, C[4])
@@ -260,78 +267,126 @@ def jac_batch(row, mode, X, IN, C, K, part, froute, J, F, Yv):
              G, R, part, froute, J[i], F[i], Yv[i])
 
 
-@njit
-def _finite6(x):
-    for j in range(6):
-        if not math.isfinite(x[j]):
-            return False
-    return True
+@njit(inline="always")
+def _acc(row, mode, x1, x2, x3, x4, x5, sphi, cphi, sth, cth, tau, wg, dmc0, dic2, dmc1, n, K):
+    """(φ̈, θ̈, ẅ)... the accelerations q̈ = M⁻¹ (rhs + e_φ τ) of one RK4 stage, on scalars (the
+    arithmetic of :func:`_field_trig`; ``dmc0`` = δ_m m_b, ``dic2`` = δ_I I_yb, ``dmc1`` = δ_m m_b g;
+    σ frozen at 0 in mode 2, as ``advance_batch`` always did)."""
+    sig = _sigma(x4, mode, 0.0, n)[0]
+    w = x3 - wg
+    if row == 0:
+        M = gen.mrhs_paper(sphi, cphi, sth, cth, w, x4, x5, sig, K)
+    else:
+        M = gen.mrhs_consistent(sphi, cphi, sth, cth, w, x4, x5, sig, K)
+    m = _inv3(M[0] + dmc0, M[1], M[2], M[3], M[4], M[5], M[6], M[7], M[8] + dic2)
+    v0 = M[9] + dmc1
+    v1 = M[10] + tau
+    v2 = M[11]
+    return (m[0] * v0 + m[1] * v1 + m[2] * v2,
+            m[3] * v0 + m[4] * v1 + m[5] * v2,
+            m[6] * v0 + m[7] * v1 + m[8] * v2)
 
 
 @njit
+def _fin6(a, b, c, d, e, f):
+    return (math.isfinite(a) and math.isfinite(b) and math.isfinite(c) and math.isfinite(d)
+            and math.isfinite(e) and math.isfinite(f))
+
+
+@njit(error_model="numpy")
 def advance_batch(row, mode, X0, T0, U, h, n_steps, W, DM, DI, C, K, Xo, ok):
     """``n_steps`` classical RK4 steps of size ``h`` per member, inputs held, vertical gust
     ``W[i, s, 1]`` during step s. A member whose state turns non-finite stays at its last finite
     state with ``ok[i] = False``.
 
     The stage arithmetic is that of :func:`analysis.rk4`; the elementary functions are shared
-    between stages: sin/cos of φ and θ' are evaluated once per step and shifted to the stage
-    angles by the addition theorem (:func:`_sincos_shift`), cos/sin ωt once per step and
-    rotated by ωh/2 to the midpoint and the end. Results agree with a plain per-stage
-    evaluation to rounding (a few 1e-16 relative), at a third of the cost.
+    between stages and steps: sin/cos of φ and θ' are evaluated once per step and shifted to the
+    stage angles by the addition theorem (:func:`_sincos_shift`);
+    cos/sin ωt come from one libm call per member and a table of cos/sin ω s h shared by the
+    members, rotated by ωh/2 to the midpoint and the end. Results agree with a plain per-stage
+    evaluation to rounding (a few 1e-16 relative). State and stage derivatives are scalars, the
+    kernel constants a tuple (:func:`~flapenv.models._hawkmoth_kernels.k_tuple`) and the stage
+    function :func:`_acc` is inlined: no work arrays to reload and no array arguments, whose
+    reference counting (an atomic increment/decrement per call) cost a quarter of the time.
     """
-    buf = np.empty(gen.N_VALUES)
-    k1 = np.empty(6)
-    k2 = np.empty(6)
-    k3 = np.empty(6)
-    k4 = np.empty(6)
-    xs = np.empty(6)
-    xn = np.empty(6)
     hh = 0.5 * h
     h6 = h / 6.0
     omega = C[3]
     beta = C[5]
+    nsig = C[4]
     cr, sr = math.cos(omega * hh), math.sin(omega * hh)
+    Kt = gen.k_tuple(K)
+    # cos/sin of ω s h, shared by all members: cos/sin ω(t0 + s h) by the addition theorem from
+    # one libm sincos per member instead of one per step
+    cs = np.empty(n_steps)
+    ss = np.empty(n_steps)
+    for s in range(n_steps):
+        cs[s] = math.cos(omega * (s * h))
+        ss[s] = math.sin(omega * (s * h))
     for i in range(X0.shape[0]):
-        x = Xo[i]
-        for j in range(6):
-            x[j] = X0[i, j]
-        ok[i] = _finite6(x)
-        if not ok[i]:
-            continue
-        u1, u2, dm, dI = U[i, 0], U[i, 1], DM[i], DI[i]
-        for s in range(n_steps):
-            wt = omega * (T0[i] + s * h)
-            c0, s0 = math.cos(wt), math.sin(wt)
-            c1, s1 = c0 * cr - s0 * sr, s0 * cr + c0 * sr  # ω(t + h/2)
-            c2, s2 = c1 * cr - s1 * sr, s1 * cr + c1 * sr  # ω(t + h)
-            tau0 = u1 * c0 + u2 * s0
-            tau1 = u1 * c1 + u2 * s1
-            tau2 = u1 * c2 + u2 * s2
-            wg = W[i, s, 1]
-            sp, cp = math.sin(x[1]), math.cos(x[1])
-            th = x[2] + beta
-            st, ct = math.sin(th), math.cos(th)
-            _field_trig(row, mode, x, sp, cp, st, ct, tau0, wg, dm, dI, 0.0, C, K, buf, k1)
-            for j in range(6):
-                xs[j] = x[j] + hh * k1[j]
-            a, b = _sincos_shift(sp, cp, xs[1] - x[1])
-            c, d = _sincos_shift(st, ct, xs[2] - x[2])
-            _field_trig(row, mode, xs, a, b, c, d, tau1, wg, dm, dI, 0.0, C, K, buf, k2)
-            for j in range(6):
-                xs[j] = x[j] + hh * k2[j]
-            a, b = _sincos_shift(sp, cp, xs[1] - x[1])
-            c, d = _sincos_shift(st, ct, xs[2] - x[2])
-            _field_trig(row, mode, xs, a, b, c, d, tau1, wg, dm, dI, 0.0, C, K, buf, k3)
-            for j in range(6):
-                xs[j] = x[j] + h * k3[j]
-            a, b = _sincos_shift(sp, cp, xs[1] - x[1])
-            c, d = _sincos_shift(st, ct, xs[2] - x[2])
-            _field_trig(row, mode, xs, a, b, c, d, tau2, wg, dm, dI, 0.0, C, K, buf, k4)
-            for j in range(6):
-                xn[j] = x[j] + h6 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
-            if not _finite6(xn):
-                ok[i] = False
-                break
-            for j in range(6):
-                x[j] = xn[j]
+        x0, x1, x2, x3, x4, x5 = X0[i, 0], X0[i, 1], X0[i, 2], X0[i, 3], X0[i, 4], X0[i, 5]
+        good = _fin6(x0, x1, x2, x3, x4, x5)
+        if good:
+            u1, u2, dm, dI = U[i, 0], U[i, 1], DM[i], DI[i]
+            dmc0 = dm * C[0]
+            dic2 = dI * C[2]
+            dmc1 = dm * C[1]
+            wt = omega * T0[i]
+            cT, sT = math.cos(wt), math.sin(wt)
+            for s in range(n_steps):
+                c0 = cT * cs[s] - sT * ss[s]
+                s0 = sT * cs[s] + cT * ss[s]
+                c1, s1 = c0 * cr - s0 * sr, s0 * cr + c0 * sr  # ω(t + h/2)
+                c2, s2 = c1 * cr - s1 * sr, s1 * cr + c1 * sr  # ω(t + h)
+                tau0 = u1 * c0 + u2 * s0
+                tau1 = u1 * c1 + u2 * s1
+                tau2 = u1 * c2 + u2 * s2
+                wg = W[i, s, 1]
+                sp, cp = math.sin(x1), math.cos(x1)
+                th = x2 + beta
+                st, ct = math.sin(th), math.cos(th)
+                # k1
+                a3, a4, a5 = _acc(row, mode, x1, x2, x3, x4, x5, sp, cp, st, ct, tau0, wg, dmc0,
+                                  dic2, dmc1, nsig, Kt)
+                k10, k11, k12, k13, k14, k15 = x3, x4, x5, a3, a4, a5
+                y0, y1, y2 = x0 + hh * k10, x1 + hh * k11, x2 + hh * k12
+                y3, y4, y5 = x3 + hh * k13, x4 + hh * k14, x5 + hh * k15
+                a, b = _sincos_shift(sp, cp, y1 - x1)
+                c, d = _sincos_shift(st, ct, y2 - x2)
+                # k2
+                a3, a4, a5 = _acc(row, mode, y1, y2, y3, y4, y5, a, b, c, d, tau1, wg, dmc0,
+                                  dic2, dmc1, nsig, Kt)
+                k20, k21, k22, k23, k24, k25 = y3, y4, y5, a3, a4, a5
+                y0, y1, y2 = x0 + hh * k20, x1 + hh * k21, x2 + hh * k22
+                y3, y4, y5 = x3 + hh * k23, x4 + hh * k24, x5 + hh * k25
+                a, b = _sincos_shift(sp, cp, y1 - x1)
+                c, d = _sincos_shift(st, ct, y2 - x2)
+                # k3
+                a3, a4, a5 = _acc(row, mode, y1, y2, y3, y4, y5, a, b, c, d, tau1, wg, dmc0,
+                                  dic2, dmc1, nsig, Kt)
+                k30, k31, k32, k33, k34, k35 = y3, y4, y5, a3, a4, a5
+                y0, y1, y2 = x0 + h * k30, x1 + h * k31, x2 + h * k32
+                y3, y4, y5 = x3 + h * k33, x4 + h * k34, x5 + h * k35
+                a, b = _sincos_shift(sp, cp, y1 - x1)
+                c, d = _sincos_shift(st, ct, y2 - x2)
+                # k4
+                a3, a4, a5 = _acc(row, mode, y1, y2, y3, y4, y5, a, b, c, d, tau2, wg, dmc0,
+                                  dic2, dmc1, nsig, Kt)
+                k40, k41, k42, k43, k44, k45 = y3, y4, y5, a3, a4, a5
+                n0 = x0 + h6 * (k10 + 2.0 * (k20 + k30) + k40)
+                n1 = x1 + h6 * (k11 + 2.0 * (k21 + k31) + k41)
+                n2 = x2 + h6 * (k12 + 2.0 * (k22 + k32) + k42)
+                n3 = x3 + h6 * (k13 + 2.0 * (k23 + k33) + k43)
+                n4 = x4 + h6 * (k14 + 2.0 * (k24 + k34) + k44)
+                n5 = x5 + h6 * (k15 + 2.0 * (k25 + k35) + k45)
+                if not _fin6(n0, n1, n2, n3, n4, n5):
+                    good = False
+                    break
+                x0, x1, x2, x3, x4, x5 = n0, n1, n2, n3, n4, n5
+        ok[i] = good
+        Xo[i, 0] = x0
+        Xo[i, 1] = x1
+        Xo[i, 2] = x2
+        Xo[i, 3] = x3
+        Xo[i, 4] = x4
+        Xo[i, 5] = x5

@@ -6,9 +6,14 @@ ratios): the field (gust + mass + inertia on), the exact Jacobian, and ``advance
 (one env decision of the hawkmoth at 120 steps per wingbeat, 4 decisions per wingbeat), for
 N = 1, 64 and 1024 members. Compiled = :class:`~flapenv.models.hawkmoth.HawkmothFlier`
 (including its Python argument handling); oracle = :mod:`flapenv.models._hawkmoth_oracle`
-(the pre-numba implementation) with :func:`analysis.rk4`.
+(the pre-numba implementation) with :func:`analysis.rk4`. The cold compile time (empty numba
+cache, field + Jacobian + advance) is measured in a subprocess.
 """
 
+import os
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -46,6 +51,18 @@ def _case(n):
     return x, t, U1, U2, wg, ms, Is
 
 
+def _cold_compile_seconds():
+    code = ("import time, numpy as np; t = time.perf_counter(); "
+            "from flapenv.models.hawkmoth import HawkmothFlier; fl = HawkmothFlier(); "
+            "x = np.zeros((2, 6)); fl.f(0.0, x); fl.f_and_dfdx(0.0, x); "
+            "fl.advance(0.0, x, None, 1e-4, 2); print(time.perf_counter() - t)")
+    with tempfile.TemporaryDirectory() as d:
+        env = dict(os.environ, NUMBA_CACHE_DIR=d)
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
 def test_kernel_speed_table():
     fl = HawkmothFlier(P)
     h = P.period / 120
@@ -76,3 +93,4 @@ def test_kernel_speed_table():
     for name, n, tc, to in rows:
         print(f"  {name}, N = {n}: {tc / n * 1e9 / (4 * N_STEPS if 'advance' in name else 1):.0f} ns per member"
               + (" and field call" if "advance" in name else ""))
+    print(f"  cold compile (empty numba cache: field, Jacobian, advance): {_cold_compile_seconds():.1f} s")

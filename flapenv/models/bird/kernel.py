@@ -91,7 +91,10 @@ def body_wind(theta, wind):
 # ---------------------------------------------------------------------------------------------
 # work arrays: a few multi-dimensional float arrays indexed by row constants (no tuples of
 # arrays or array views in the hot loops: their reference counting cost as much as the
-# arithmetic)
+# arithmetic). The helpers below never allocate and are compiled with ``_nrt=False``: numba
+# otherwise increments/decrements (atomically) the reference count of every array argument on
+# entry/exit of each non-inlined call, which was ~40% of an RK4 step; the batched entry points,
+# which allocate the work arrays, keep the runtime.
 # ---------------------------------------------------------------------------------------------
 # geometry rows GV[g, row, i] (element i of the right wing)
 _CY, _CZ, _VK, _CH, _NR, _EL, _DS, _HC = 0, 1, 2, 5, 8, 11, 14, 15  # vectors take rows r..r+2
@@ -119,7 +122,7 @@ def _work(tab, nw):
 # ---------------------------------------------------------------------------------------------
 # dense 8x8 algebra on workspace rows
 # ---------------------------------------------------------------------------------------------
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)
 def _lu_factor(GM, GP, g):
     """In-place LU with partial pivoting of the system GM[g, _SYS] (row swaps in GP[g])."""
     h = GM.shape[2]
@@ -145,7 +148,7 @@ def _lu_factor(GM, GP, g):
                 GM[g, _SYS, i, j] -= lik * GM[g, _SYS, k, j]
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)
 def _lu_solve(GM, GP, g, WS, r):
     """Solve in place (right-hand side WS[r]) with the factors of :func:`_lu_factor`."""
     h = GM.shape[2]
@@ -170,7 +173,7 @@ def _lu_solve(GM, GP, g, WS, r):
 # ---------------------------------------------------------------------------------------------
 # geometry of one (slot, amplitude)
 # ---------------------------------------------------------------------------------------------
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)
 def _rotated(tab, s, A, par, V, Co):
     """Rotated shape vectors of slot ``s`` at amplitude ``A`` [rad] (spec §4.3):
     V (3, nv) = Rx(sx(t)) Rz(sz(t)) S(t), Co (3, h) = the centres at t_o likewise, with
@@ -197,7 +200,7 @@ def _rotated(tab, s, A, par, V, Co):
             out[2, v] = sa * a + ca * v2
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)
 def _geometry(tab, s, A, par, GV, GM, GP, g, V, Co, direct):
     """Fill geometry workspace ``g`` for slot ``s`` and amplitude ``A`` [rad]."""
     h = GV.shape[2]
@@ -266,7 +269,7 @@ def _geometry(tab, s, A, par, GV, GM, GP, g, V, Co, direct):
 # ---------------------------------------------------------------------------------------------
 # circulation: the authors' relaxed fixed point (parity mode)
 # ---------------------------------------------------------------------------------------------
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)
 def _parity(GM, g, WS, nd, par):
     """The authors' under-relaxed iteration (spec §8) on the folded system D K B = GM[g, _SYS].
 
@@ -329,7 +332,7 @@ def _parity(GM, g, WS, nd, par):
 # ---------------------------------------------------------------------------------------------
 # loads of one member
 # ---------------------------------------------------------------------------------------------
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)
 def _dV(j, rze, cy):
     """(dV_y, dV_z) of the relative velocity per unit u (j=0), w (1), q (2); dV_x = 0."""
     if j == 0:
@@ -339,7 +342,7 @@ def _dV(j, rze, cy):
     return rze, -cy
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)
 def _loads(GV, GM, GP, g, rz, ur, wr, q, par, deriv, WS, L, dL, det, want_det):
     """Body loads L = (F_x', F_z', M_y') of one member at air-relative (ur, wr) and pitch rate q
     with geometry workspace ``g``; dL[i, j] = dL_i/d(u, w, q)_j if ``deriv``; per-element
@@ -486,7 +489,7 @@ def _loads(GV, GM, GP, g, rz, ur, wr, q, par, deriv, WS, L, dL, det, want_det):
     return passes
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)
 def _member(GV, GM, GP, g, x, rz, ms, Is, wx, wz, has_wind, par, deriv, WS, L, dL, F, J, det):
     """Loads (at the air-relative velocity), field (spec §3) and, if ``deriv``, the stability
     matrix (spec §11) of one member with geometry workspace ``g``."""
@@ -566,7 +569,7 @@ def f_batch(tab, par, slots, X, A, rz, ms, Is, wind, has_wind, deriv, F, J, L, d
                 L[i], dL[k], F[i], J[k], det)
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)
 def _ensure(tab, s, A, par, GV, GM, GP, wsl, avoid_a, avoid_b, V, Co, direct):
     """Index of a geometry workspace holding slot ``s`` (built into one not in use if absent)."""
     for k in range(wsl.shape[0]):
@@ -580,7 +583,7 @@ def _ensure(tab, s, A, par, GV, GM, GP, wsl, avoid_a, avoid_b, V, Co, direct):
     return -1
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", _nrt=False)
 def _finite4(x):
     return (math.isfinite(x[0]) and math.isfinite(x[1]) and math.isfinite(x[2])
             and math.isfinite(x[3]))
