@@ -72,10 +72,11 @@ def test_env_throughput(env_id):
         core = gym.make_vec(env_id, num_envs=1024, vectorization_mode="vector_entry_point").unwrapped.core
         task = core.task
         X, U, T = core.x.copy(), np.tile(task.u_trim, (1024, 1)), core.t_abs()
-        row["raw N=1024"] = _rate(lambda: task.flier.advance(T, X, U, core.h, core.m)) * 1024
+        ones = np.ones(1024)
+        row["raw N=1024"] = _rate(lambda: task.flier.advance_raw(T, X, U, core.h, core.m, None, ones, ones)) * 1024
         c1 = env.unwrapped.core
-        x1, u1, t1 = c1.x.copy(), task.u_trim[None], c1.t_abs()
-        row["raw N=1"] = _rate(lambda: task.flier.advance(t1, x1, u1, c1.h, c1.m))
+        x1, u1, t1, one = c1.x.copy(), task.u_trim[None].copy(), c1.t_abs(), np.ones(1)
+        row["raw N=1"] = _rate(lambda: c1.task.flier.advance_raw(t1, x1, u1, c1.h, c1.m, None, one, one))
     RESULTS[env_id] = row
     beats = _beats(env_id)
     print(f"\n{env_id}: " + ", ".join(f"{k} {v:,.0f}" for k, v in row.items()) + " env-steps/s"
