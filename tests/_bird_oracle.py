@@ -9,7 +9,7 @@ it replaced, unchanged in their arithmetic, as independent references for the te
   line and 16x16 system on a full rebuild of the geometry for the parameter set's own gait
   (the former ``BirdModel``), direct or parity circulation. The parity iteration here
   (:func:`_parity_iteration`) is the emulation of the authors' code that reproduced their loads
-  sample (``shared/spec/bird-loads-sample.json``) to ~1e-13.
+  sample (``docs/spec/bird-loads-sample.json``) to ~1e-13.
 * :class:`ActuatedBird` — the former per-member numpy field (shape/rotation split, folded 8x8
   system, batched LU without pivoting + LAPACK fallback; A_sx in degrees), with its tables from
   :func:`flapenv.models.bird.tables.shape_data`.

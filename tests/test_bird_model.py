@@ -1,8 +1,8 @@
-"""Tests of the longitudinal bird model (flapenv.models.bird), spec shared/spec/bird-model.md.
+"""Tests of the longitudinal bird model (flapenv.models.bird), spec docs/spec/bird-model.md.
 
 Reference data: ``bird-loads-sample.json`` (loads of the authors' code in parity mode at the state
 (16, 0.5, 0.1, 0.01) for t = kT/8 and all intermediate stages at t = 0). It is looked up in
-``tests/data/``, then ``$FLAPENV_SPEC_DIR``, then ``<repo>/../shared/spec/``.
+``tests/data/``, then ``$FLAPENV_SPEC_DIR``, then ``<repo>/../docs/spec/``.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Tests of the three-DOF hawkmoth model (spec shared/spec/hawkmoth-model.md, §11 list)."""
+"""Tests of the three-DOF hawkmoth model (spec docs/spec/hawkmoth-model.md, §11 list)."""
 
 import dataclasses
 import math

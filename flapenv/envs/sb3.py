@@ -3,7 +3,10 @@
 SB3 does not accept Gymnasium ``VectorEnv`` objects; :class:`SB3VecEnv` wraps one (with
 ``SAME_STEP`` autoreset, as the flapenv vector envs declare) into SB3's ``VecEnv`` API:
 ``dones = terminated | truncated``, ``infos[i]["terminal_observation"]`` and
-``infos[i]["TimeLimit.truncated"]`` as SB3 expects.
+``infos[i]["TimeLimit.truncated"]`` as SB3 expects, and the finished episode's
+``infos[i]["is_success"]`` (SB3 logs it as ``rollout/success_rate``; ``VecMonitor(...,
+info_keywords=("is_success",))`` records it per episode). Works for on- and off-policy
+algorithms (PPO, SAC, TD3, ...), which all accept a multi-env ``VecEnv``.
 """
 
 from __future__ import annotations
@@ -45,9 +48,13 @@ class SB3VecEnv(VecEnv):
         obs, rew, term, trunc, info = self.venv.step(self._actions)
         dones = term | trunc
         infos = [{} for _ in range(self.num_envs)]
+        final = info.get("final_info", {})
+        success = final.get("is_success")
         for i in np.flatnonzero(dones):
             infos[i]["terminal_observation"] = info["final_obs"][i]
             infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+            if success is not None:
+                infos[i]["is_success"] = bool(success[i])
         return obs, rew.astype(np.float32), dones, infos
 
     def seed(self, seed=None):

@@ -1,6 +1,6 @@
 """Three-DOF hovering hawkmoth: body heave z, flap angle φ, body pitch θ (Hassan & Taha 2019).
 
-Pure physics, no Gymnasium. Specification: ``shared/spec/hawkmoth-model.md`` ("spec §n");
+Pure physics, no Gymnasium. Specification: ``docs/spec/hawkmoth-model.md`` ("spec §n");
 paper: Hassan & Taha, *Differential-geometric-control formulation of flapping flight multi-body
 dynamics*, J. Nonlinear Sci. (2019) ("paper").
 

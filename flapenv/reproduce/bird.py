@@ -19,7 +19,7 @@ from .common import Row
 
 __all__ = ["run", "AUTHORS_SECONDS"]
 
-#: The authors' code on this project's machine (issue text): default single shooting
+#: The authors' code timed on this project's machine: default single shooting
 #: (M = 2, 70 steps) and the paper's M = 5 setting; the paper reports ~40 s per LM iteration.
 AUTHORS_SECONDS = {"M=2, t_steps=70": 1140.0, "M=5": 4600.0}
 

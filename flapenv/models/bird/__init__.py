@@ -2,7 +2,7 @@
 
 State x = (u, w, q, theta) in body axes; the wings follow a prescribed 4 Hz gait; aerodynamic
 loads from a quasi-steady lifting line with a straight trailing wake. See
-``shared/spec/bird-model.md`` for the full specification the implementation follows.
+``docs/spec/bird-model.md`` for the full specification the implementation follows.
 
 Quick start
 -----------

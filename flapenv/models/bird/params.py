@@ -1,7 +1,7 @@
 """Parameters of the longitudinal flapping-bird model (Ducci et al. 2021).
 
 All quantities are SI (m, s, kg, rad) unless a field name says otherwise. Sources:
-"spec §n" is ``shared/spec/bird-model.md``; "paper" is Ducci, Colognesi, Vitucci, Chatelain,
+"spec §n" is ``docs/spec/bird-model.md``; "paper" is Ducci, Colognesi, Vitucci, Chatelain,
 Ronsse, *Stability and sensitivity analysis of bird flapping flight*, J. Nonlinear Sci. 31 (2021);
 "code" is the authors' reference implementation (multiflap), whose behaviour the spec restates.
 Where paper and code disagree the code's value is the default (spec §14).
