@@ -123,12 +123,12 @@ def test_reset_contract(env_id, vector, options, seed):
 @pytest.mark.parametrize("env_id", IDS)
 @settings(**dict(PROFILE, max_examples=max(5, PROFILE["max_examples"] // 2)))
 @given(kw=st.dictionaries(st.sampled_from(["perturbation", "decisions_per_wingbeat", "perturbation_direction",
-                                           "randomize", "gust", "turbulence"]), weird_values, max_size=2))
+                                           "randomize", "gust", "turbulence", "realism"]), weird_values, max_size=2))
 def test_constructor_contract(env_id, kw):
     try:
         env = gym.make(env_id, **kw)
     except (ValueError, TypeError) as e:
-        _names_argument(e, *(list(kw) + ["gust", "turbulence", "amplitude", "duration", "start", "sigma"]))
+        _names_argument(e, *(list(kw) + ["gust", "turbulence", "amplitude", "duration", "start", "sigma", "realism"]))
         return
     obs, _ = env.reset(seed=0)
     _check_obs(env.observation_space, obs)

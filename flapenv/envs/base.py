@@ -13,12 +13,13 @@ from gymnasium.vector.utils import batch_space
 
 from .core import SUCCESS_RADIUS, EnvConfig, FlierCore, FlierTask, parse_perturbation, parse_size
 from .disturbances import DiscreteGust, Turbulence
+from .realism import parse_realism
 
 __all__ = ["FlierEnv", "FlierVectorEnv", "make_config"]
 
 
 def make_config(task: FlierTask, *, decisions_per_wingbeat, perturbation,
-                perturbation_direction, gust, turbulence, randomize) -> EnvConfig:
+                perturbation_direction, gust, turbulence, randomize, realism=None) -> EnvConfig:
     if isinstance(decisions_per_wingbeat, bool) or not isinstance(decisions_per_wingbeat, (int, np.integer)) \
             or decisions_per_wingbeat < 1:
         raise ValueError(f"decisions_per_wingbeat must be an integer >= 1, got {decisions_per_wingbeat!r}")
@@ -30,7 +31,8 @@ def make_config(task: FlierTask, *, decisions_per_wingbeat, perturbation,
         raise ValueError(f"the {task.name} model does not feel {gust.direction} wind: allowed gust directions are "
                          + ", ".join(("horizontal", "vertical")[c] for c in task.wind_components))
     randomize = task.check_randomize(randomize)
-    return EnvConfig(int(decisions_per_wingbeat), pert, direction, gust, turbulence, randomize)
+    realism = parse_realism(realism, task.state_names)
+    return EnvConfig(int(decisions_per_wingbeat), pert, direction, gust, turbulence, randomize, realism)
 
 
 def _disturbance(name, value, cls):
@@ -142,9 +144,11 @@ class FlierEnv(gym.Env):
     def step(self, action):
         a = check_action(self.task, action, self._shape)[None]
         noise = self.np_random.normal(size=(1, 2)) if self.cfg.turbulence is not None else None
+        k = self.core.n_normals()
+        z = self.np_random.normal(size=(1, k)) if k else None
         sub = self._sub_frames_start() if self.render_mode in ("human", "rgb_array_list") else None
-        obs, rew, term, dev, ok = self.core.step(a, noise)
-        self._u = self.task.u_trim + np.clip(a[0], -1, 1) * self.task.action_scale + self.core.u_offset[0]
+        obs, rew, term, dev, ok = self.core.step(a, noise, z)
+        self._u = self.task.u_trim + self.core.applied[0] * self.task.action_scale + self.core.u_offset[0]
         if sub is not None:
             self._frames = self._sub_frames(*sub)
         info = self._info(dev)
@@ -154,6 +158,11 @@ class FlierEnv(gym.Env):
         info["reward_tracking"] = 0.0 if term0 else math.exp(-0.5 * float(c.cost[0]))
         info["reward_effort"] = 0.0 if term0 else -c.effort_w * float(c.effort[0])
         info["is_success"] = (not term0) and float(c.cost[0]) <= SUCCESS_RADIUS ** 2
+        margin = np.concatenate([c.state_margin[0], c.input_margin[0]])
+        info["constraint_margin"] = margin
+        info["constraint_violation"] = bool(np.any(margin < 0))
+        if c.rs is not None and c.rs.r.actuators:
+            info["applied_action"] = c.applied[0].copy()
         return obs[0].copy(), float(rew[0]), term0, False, info
 
     def _info(self, dev):
@@ -174,7 +183,7 @@ class FlierEnv(gym.Env):
         c = self.core
         F = self._frames_per_decision
         q = c.m // F
-        u = (self.task.u_trim + np.clip(c.a_prev[0], -1, 1) * self.task.action_scale + c.u_offset[0])[None]
+        u = (self.task.u_trim + c.applied[0] * self.task.action_scale + c.u_offset[0])[None]
         from ..models.protocol import Mods
 
         frames, x = [], x0
@@ -324,7 +333,9 @@ class FlierVectorEnv(VectorEnv):
         noise = None
         if self.cfg.turbulence is not None:
             noise = np.stack([r.normal(size=2) for r in self._rngs])
-        obs, rew, term, dev, ok = self.core.step(a, noise)
+        k = self.core.n_normals()
+        z = np.stack([r.normal(size=k) for r in self._rngs]) if k else None
+        obs, rew, term, dev, ok = self.core.step(a, noise, z)
         obs, rew, term = obs.copy(), rew.copy(), term.copy()
         self._episode_steps += 1
         trunc = np.zeros(self.num_envs, dtype=bool)

@@ -147,7 +147,9 @@ _COMMON_DOC = """
     grows as ``μᵢ`` per wingbeat; no complex numbers in info), and after a step
     ``integration_ok``, ``reward_tracking`` and ``reward_effort`` (the reward's two terms) and
     ``is_success`` (not terminated and √(Σ wᵢ (δxᵢ/sᵢ)²) ≤ 0.5: what an episode ending now
-    would count as).
+    would count as), ``constraint_margin`` (one margin per state, ``1 − |δxᵢ|/envelopeᵢ``, then
+    per action, ``1 − |aⱼ|``; negative = violated), ``constraint_violation``, and with actuator
+    realism on ``applied_action``.
 
     ## Invalid input
     Non-finite actions are refused with a ``ValueError`` before anything is integrated (the
@@ -161,7 +163,10 @@ _COMMON_DOC = """
     "root_offset": 0.005}``: relative ranges in [0, 0.5] for mass and pitch inertia, metres in
     [0, 0.02] for the shoulder position), ``amplitude_range_deg=3``, ``root_range_m=0.01``,
     ``params`` (:class:`~flapenv.models.bird.BirdParams`), ``trim`` (a
-    :class:`~flapenv.trim.TrimCycle` solved for ``params``), ``render_mode`` (``"human"``,
+    :class:`~flapenv.trim.TrimCycle` solved for ``params``), ``realism=None`` (sensor noise and
+    delay, actuator noise, delay and first-order lag, and continuing through envelope violations
+    at a cost: a dict of :data:`flapenv.envs.realism.REALISM_KEYS`, documented in
+    :mod:`flapenv.envs.realism`; all off by default, seeded), ``render_mode`` (``"human"``,
     ``"rgb_array"``, ``"rgb_array_list"``),
     ``render_width=600``, ``render_height=400``, ``render_frames_per_decision=1`` (frames
     inside each decision with ``render_mode="rgb_array_list"``), ``render_slow_motion``
@@ -175,11 +180,11 @@ _COMMON_DOC = """
 
 
 def _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
-                     perturbation, perturbation_direction, gust, turbulence, randomize):
+                     perturbation, perturbation_direction, gust, turbulence, randomize, realism=None):
     task = BirdTask(params, trim, amplitude_range_deg, root_range_m)
     cfg = make_config(task, decisions_per_wingbeat=decisions_per_wingbeat,
                       perturbation=perturbation, perturbation_direction=perturbation_direction,
-                      gust=gust, turbulence=turbulence, randomize=randomize)
+                      gust=gust, turbulence=turbulence, randomize=randomize, realism=realism)
     return task, cfg
 
 
@@ -190,10 +195,10 @@ class BirdFlightEnv(FlierEnv):
 
     def __init__(self, render_mode=None, *, decisions_per_wingbeat=2, perturbation=0.5,
                  perturbation_direction="random", gust=None, turbulence=None, randomize=None,
-                 amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None,
+                 amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None, realism=None,
                  render_width=600, render_height=400, render_frames_per_decision=1, render_slow_motion=None):
         task, cfg = _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
-                                     perturbation, perturbation_direction, gust, turbulence, randomize)
+                                     perturbation, perturbation_direction, gust, turbulence, randomize, realism)
         super().__init__(task, cfg, render_mode, render_width=render_width, render_height=render_height,
                          render_frames_per_decision=render_frames_per_decision,
                          render_slow_motion=render_slow_motion)
@@ -204,7 +209,7 @@ class BirdFlightVectorEnv(FlierVectorEnv):
 
     def __init__(self, num_envs=1, max_episode_steps=None, render_mode=None, *, decisions_per_wingbeat=2,
                  perturbation=0.5, perturbation_direction="random", gust=None, turbulence=None,
-                 randomize=None, amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None):
+                 randomize=None, amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None, realism=None):
         task, cfg = _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
-                                     perturbation, perturbation_direction, gust, turbulence, randomize)
+                                     perturbation, perturbation_direction, gust, turbulence, randomize, realism)
         super().__init__(task, cfg, num_envs, max_episode_steps, render_mode)

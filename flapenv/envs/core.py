@@ -21,6 +21,7 @@ from ..models.protocol import Flier, Mods
 from ..trim import TrimCycle
 from . import _kernels
 from .disturbances import DiscreteGust, Turbulence
+from .realism import Realism, RealismState
 
 __all__ = ["FlierTask", "FlierCore", "EnvConfig", "Randomizable", "parse_perturbation", "RESET_OPTIONS", "SUCCESS_RADIUS"]
 
@@ -127,6 +128,7 @@ class EnvConfig:
     gust: Optional[DiscreteGust]
     turbulence: Optional[Turbulence]
     randomize: dict
+    realism: Realism = Realism()
 
     DIRECTIONS = ("random", "unstable", "stable")
 
@@ -237,6 +239,11 @@ class FlierCore:
         self._term = np.empty(N, dtype=bool)
         self.cost = np.zeros(N)  # Σ wᵢ (δxᵢ/sᵢ)² after the last step
         self.effort = np.zeros(N)  # mean(a²) of the last step
+        self.realism = cfg.realism
+        self.rs = RealismState(cfg.realism, N, self.n_obs, n_s, n_a, self.dt) if cfg.realism.active else None
+        self.state_margin = np.ones((N, n_s))  # 1 − |δxᵢ|/envelopeᵢ after the last step
+        self.input_margin = np.ones((N, n_a))  # 1 − |a_cmd,j| of the last step
+        self.applied = np.zeros((N, n_a))  # action the actuators applied in the last step
         self._default_options = self.parse_options(None)
         _kernels.warm_up()
 
@@ -350,6 +357,11 @@ class FlierCore:
                 self.inertia_scale[idx] = 1.0 + delta
             else:
                 self.u_offset[idx, int(spec.target.split(":")[1])] = delta
+        self.state_margin[idx] = 1.0
+        self.input_margin[idx] = 1.0
+        self.applied[idx] = 0.0
+        if self.rs is not None:
+            self.rs.reset(idx, self.observe(idx)[0])
 
     # -- step -----------------------------------------------------------------------------------
     def _wind(self):
@@ -365,12 +377,21 @@ class FlierCore:
             w += self.turb[:, None, :]
         return w * self.wind_mask
 
-    def step(self, a, noise=None):
-        """Advance every member by one decision with actions ``a`` (N, n_a), already finite.
+    def n_normals(self) -> int:
+        """Standard normals each member draws per step for sensor/actuator noise."""
+        return 0 if self.rs is None else self.rs.n_normals()
+
+    def step(self, a, noise=None, z=None):
+        """Advance every member by one decision with commanded actions ``a`` (N, n_a), already
+        finite; ``noise`` (N, 2): turbulence normals; ``z`` (N, :meth:`n_normals`): sensor and
+        actuator normals (realism options).
 
         Returns (obs, reward, terminated, dev, ok) — buffers owned by the core (copy to keep).
         """
-        a = np.clip(a, -1.0, 1.0)
+        rs = self.rs
+        self.input_margin = 1.0 - np.abs(a)
+        a = rs.actuate(a, z) if rs is not None and rs.r.actuators else np.clip(a, -1.0, 1.0)
+        self.applied = a
         u = self.u_ref + a * self.a_scale + self.u_offset
         x_new, ok = self.task.flier.advance_raw(self.t_grid[self.k], self.x, u, self.h, self.m, self._wind(),
                                                 self.mass_scale, self.inertia_scale)
@@ -382,7 +403,19 @@ class FlierCore:
         self.x, self._x_out = self._x_out, self.x
         self.t_episode += self.dt
         self.a_prev = a
-        return self._obs, self._rew, self._term, self._dev, ok
+        self.state_margin = 1.0 - np.abs(self._dev) / self.env_bound
+        obs, rew, term = self._obs, self._rew, self._term
+        if rs is not None:
+            if not rs.r.terminate_on_violation:  # continue through violations, at a cost
+                excess = np.sum(np.maximum(0.0, -self.state_margin), axis=-1)
+                hard = np.any(np.abs(self._dev) > rs.r.hard_envelope_factor * self.env_bound, axis=-1) | ~ok
+                rew = np.where(hard, 0.0, np.exp(-0.5 * self.cost) - self.effort_w * self.effort
+                               - rs.r.violation_cost * excess)
+                term = hard
+                self._rew[:], self._term[:] = rew, term
+            if rs.r.sensors:
+                obs = rs.sense(obs, self._dev, self.scale, self.env_bound, z)
+        return obs, rew, term, self._dev, ok
 
     def observe(self, idx=slice(None)):
         """(obs, dev) of members ``idx`` in their current state."""
@@ -408,6 +441,10 @@ class FlierCore:
             "floquet_coordinates": self.floquet_real(dev, self.k[idx]),
         }
         if stepped:
+            out["constraint_margin"] = np.concatenate([self.state_margin, self.input_margin], axis=-1)
+            out["constraint_violation"] = np.any(out["constraint_margin"] < 0, axis=-1)
+            if self.rs is not None and self.rs.r.actuators:
+                out["applied_action"] = self.applied.copy()
             out["reward_tracking"] = np.where(self._term, 0.0, np.exp(-0.5 * self.cost))
             out["reward_effort"] = np.where(self._term, 0.0, -self.effort_w * self.effort)
             out["is_success"] = ~self._term & (self.cost <= SUCCESS_RADIUS ** 2)
