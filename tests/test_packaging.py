@@ -64,3 +64,16 @@ print('ok')
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr
     assert out.stderr.count("numba cache directory is not writable") == 1, out.stderr
+
+
+def test_headless_rgb_array_rendering_is_silent():
+    """No pygame banner, no XDG_RUNTIME_DIR/ALSA noise when rendering off-screen."""
+    import os
+
+    code = ("import numpy as np, gymnasium as gym, flapenv\n"
+            "e = gym.make(flapenv.HAWKMOTH_ID, render_mode='rgb_array'); e.reset(seed=0)\n"
+            "assert e.render().shape == (400, 600, 3)\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "XDG_RUNTIME_DIR", "SDL_VIDEODRIVER")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout == "" and out.stderr == "", (out.stdout, out.stderr)
