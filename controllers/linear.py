@@ -1,5 +1,7 @@
-"""Linear feedback about a trim cycle: averaged LQR, Floquet-LQR on the cycle map, and the
-closed-loop Floquet multipliers they predict versus those of the full periodic model.
+"""Linear feedback about a trim cycle: averaged LQR (continuous, :func:`averaged_lqr`, or on the
+zero-order-hold sampled averaged model, :func:`averaged_dlqr`), Floquet-LQR on the cycle map,
+and the closed-loop Floquet multipliers they predict versus those of the full periodic model
+(with or without output integrators, :mod:`controllers.lqi`).
 
 Conventions. ``δx`` is the deviation of the state from the trim cycle at the current phase,
 ``δu`` the deviation of the physical inputs from trim. A controller acts at the environment's
@@ -15,6 +17,7 @@ from typing import Optional
 
 import control
 import numpy as np
+from scipy.linalg import expm
 
 __all__ = [
     "IntervalMaps",
@@ -24,6 +27,10 @@ __all__ = [
     "floquet_lqr",
     "closed_loop_monodromy",
     "LinearDesign",
+    "zoh_discretize",
+    "averaged_dlqr",
+    "integrator_maps",
+    "task_weights",
 ]
 
 
@@ -114,6 +121,12 @@ def periodic_dlqr(Phi, Gamma, Q, R, *, tol=1e-12, max_sweeps=10000):
                        "(is the pair stabilisable and (Q, Φ) detectable?)")
 
 
+def task_weights(task):
+    """LQR weights matching the env's reward, in physical units: ``Q = diag(w/s²)``,
+    ``R = diag(1/a_max²)`` (``w`` reward weights, ``s`` state scales, ``a_max`` action scales)."""
+    return np.diag(task.reward_weights / task.state_scale ** 2), np.diag(1.0 / task.action_scale ** 2)
+
+
 @dataclass
 class LinearDesign:
     """A linear feedback design: gains per control interval and what the design predicts."""
@@ -161,7 +174,7 @@ def floquet_lqr(maps: IntervalMaps, Q, R, name="Floquet LQR") -> LinearDesign:
     return LinearDesign(name, K, pred, np.asarray(Q), np.asarray(R), {"D": maps.D})
 
 
-def closed_loop_monodromy(task, K, *, saturate=True, eps=None):
+def closed_loop_monodromy(task, K, *, saturate=True, eps=None, integrator=None):
     """Closed-loop multipliers on the **full nonlinear periodic model**.
 
     The sampled-data loop ``δu_j = −K_j δx_j`` (inputs held over each interval, clipped to the
@@ -169,6 +182,11 @@ def closed_loop_monodromy(task, K, *, saturate=True, eps=None):
     the state one wingbeat later. The trim cycle is a fixed point of that map (zero feedback on
     it); the map's Jacobian there, by central differences with all columns batched, is the
     closed-loop monodromy. Returns ``(multipliers, monodromy, fixed_point_residual)``.
+
+    ``integrator=(C, h)``: the loop carries integrators ``ξ_{j+1} = ξ_j + h C δx_j`` of the
+    outputs ``C δx`` (``C`` (n_i, n), ``h`` the decision interval [s]), ``K`` has shape
+    ``(D, n_u, n + n_i)`` acting on ``(δx, ξ)`` (:mod:`controllers.lqi`), and the monodromy is
+    that of the augmented state ``(δx, ξ)``.
     """
     tr = task.trim
     K = np.asarray(K, float)
@@ -178,14 +196,85 @@ def closed_loop_monodromy(task, K, *, saturate=True, eps=None):
     h = tr.period / nodes
     n = task.n_state
     ex = 1e-6 * task.state_scale if eps is None else np.broadcast_to(eps, (n,))
-    X = np.concatenate([tr.x[:1], tr.x[0] + np.diag(ex), tr.x[0] - np.diag(ex)])
+    if integrator is not None:
+        C, h_int = np.atleast_2d(np.asarray(integrator[0], float)), float(integrator[1])
+        ni = C.shape[0]
+        # perturb ξ by what an output deviation of 1e-6 scales held over one decision would give
+        exi = 1e-6 * h_int * np.abs(C) @ task.state_scale
+    else:
+        C, h_int, ni, exi = np.zeros((0, n)), 0.0, 0, np.zeros(0)
+    if K.shape[2] != n + ni:
+        raise ValueError(f"K must have shape (D, {task.n_action}, {n + ni}), got {K.shape}")
+    e = np.concatenate([ex, exi])
+    N = n + ni
+    Z0 = np.concatenate([tr.x[0], np.zeros(ni)])
+    Z = np.concatenate([Z0[None], Z0 + np.diag(e), Z0 - np.diag(e)])
+    X, Xi = Z[:, :n].copy(), Z[:, n:].copy()
     for j in range(D):
         k = j * m
-        du = -(X - tr.x[k]) @ K[j].T
+        dx = X - tr.x[k]
+        du = -np.concatenate([dx, Xi], axis=1) @ K[j].T
         if saturate:
             du = np.clip(du, -task.action_scale, task.action_scale)
+        Xi = Xi + h_int * dx @ C.T
         X = task.advance(np.full(X.shape[0], tr.t[k]), X, task.u_trim + du, h, m)
     resid = float(np.max(np.abs((X[0] - tr.x[-1]) / task.state_scale)))
-    M = ((X[1:n + 1] - X[n + 1:]) / (2 * ex[:, None])).T
+    Zend = np.concatenate([X, Xi], axis=1)
+    M = ((Zend[1:N + 1] - Zend[N + 1:]) / (2 * e[:, None])).T
     mu = np.linalg.eigvals(M)
     return mu[np.argsort(-np.abs(mu))], M, resid
+
+
+def zoh_discretize(A, B, h):
+    """Zero-order-hold discretisation of ``ẋ = A x + B u`` over ``h``: ``(A_d, B_d)`` from the
+    exponential of the augmented matrix ``[[A, B], [0, 0]] h`` (an input held over the interval,
+    as the environments hold their actions)."""
+    A, B = np.atleast_2d(np.asarray(A, float)), np.asarray(B, float).reshape(len(A), -1)
+    n, nu = B.shape
+    M = np.zeros((n + nu, n + nu))
+    M[:n, :n], M[:n, n:] = A, B
+    E = expm(M * float(h))
+    return E[:n, :n], E[:n, n:]
+
+
+def averaged_dlqr(A, B, Q, R, D: int, period: float, name="averaged LQR") -> LinearDesign:
+    """Discrete LQR on the **sampled-and-held averaged model**: ``(A, B)`` discretised with a
+    zero-order hold over ``h = T/D`` (:func:`zoh_discretize`), gain by ``control.dlqr``, applied
+    at the ``D`` phases ``j/D`` of the wingbeat (the same gain at each).
+
+    Unlike :func:`averaged_lqr` the design knows the hold; it still knows nothing of the
+    periodic model. Prediction: closed-loop multipliers per wingbeat ``eig(A_d − B_d K)^D``.
+    """
+    if not (isinstance(D, (int, np.integer)) and D >= 1):
+        raise ValueError(f"D must be an integer >= 1, got {D!r}")
+    h = float(period) / D
+    Ad, Bd = zoh_discretize(A, B, h)
+    K, S, E = control.dlqr(Ad, Bd, Q, R)
+    K, E = np.asarray(K), np.asarray(E)
+    pred = E ** D
+    order = np.argsort(-np.abs(pred))
+    return LinearDesign(name, np.broadcast_to(K, (D,) + K.shape).copy(), pred[order], np.asarray(Q), np.asarray(R),
+                        {"hold": D, "h": h, "A_d": Ad, "B_d": Bd, "S": np.asarray(S),
+                         "closed_loop_eigenvalues_per_hold": E[order],
+                         # continuous-time equivalents log(μ)/h: left half-plane iff |μ| < 1
+                         "closed_loop_eigenvalues": np.log(E[order].astype(complex)) / h,
+                         "open_loop_eigenvalues": np.linalg.eigvals(A)})
+
+
+def integrator_maps(Phi, Gamma, C, h):
+    """The cycle map augmented with output integrators ``ξ_{j+1} = ξ_j + h C δx_j``:
+    ``(Φ_a, Γ_a)`` of shapes (D, n + n_i, n + n_i) and (D, n + n_i, n_u) for the state
+    ``(δx, ξ)`` (the integrator of an LQI design, :mod:`controllers.lqi`)."""
+    Phi, Gamma = np.asarray(Phi, float), np.asarray(Gamma, float)
+    if Phi.ndim == 2:
+        Phi, Gamma = Phi[None], Gamma[None]
+    C = np.atleast_2d(np.asarray(C, float))
+    D, n, _ = Phi.shape
+    ni, nu = C.shape[0], Gamma.shape[2]
+    Pa = np.zeros((D, n + ni, n + ni))
+    Pa[:, :n, :n] = Phi
+    Pa[:, n:, :n] = h * C
+    Pa[:, n:, n:] = np.eye(ni)
+    Ga = np.zeros((D, n + ni, nu))
+    Ga[:, :n] = Gamma
+    return Pa, Ga
