@@ -1,39 +1,85 @@
 """Evaluate policies on the flier environments.
 
-``python -m controllers.evaluate`` compares open loop, averaged LQR, Floquet-LQR and PPO on both
-environments — success rate, mean time in the envelope, mean cost, control effort, robustness to
-gusts and parameter randomisation — and the closed-loop Floquet multipliers each classical design
-predicts versus those measured on the full periodic model. It writes a Markdown table, ``--json``
-and plots.
+``python -m controllers.evaluate`` compares open loop, averaged LQR, Floquet-LQR and trained
+agents (any stable-baselines3 algorithm, or any object with ``predict``) on both environments —
+success rate, mean time in the envelope, mean cost, control effort, robustness to gusts and
+parameter randomisation, each with a 95 % confidence interval — and the closed-loop Floquet
+multipliers each classical design predicts versus those measured on the full periodic model. It
+writes a Markdown table, ``--json`` and plots.
+
+Examples::
+
+    python -m controllers.evaluate                       # everything; agents: runs/<env>__<algo>/latest
+    python -m controllers.evaluate --env hawkmoth --controllers agents --no-multipliers \\
+        --agent runs/hawkmoth__sac/latest --agent runs/hawkmoth__td3__s0__20250101-120000
+    python -m controllers.evaluate --agent runs/hawkmoth__sac__s0__* --controllers agents   # seeds pooled
+    python -m controllers.evaluate --agent mypkg.policies:make_policy       # factory(env_id) -> predict()
 
 Success: the flier stays inside the envelope for the whole episode and ends near the trim cycle:
 the reward's weighted deviation ``sqrt(Σ wᵢ (δxᵢ/sᵢ)²) ≤ near`` at the last decision (default
 0.5, the size of the default initial perturbation).
+
+Confidence intervals (95 %): over the episodes of one policy, the Wilson score interval for the
+success rate and Student's t interval for the mean cost and the mean time in the envelope; when
+several training runs (seeds) of one algorithm on one env are given, the t interval over the
+runs' own means (each run evaluated on the same seeded episodes).
 """
 
 from __future__ import annotations
+
+import math
+import re
 
 import numpy as np
 import gymnasium as gym
 
 import flapenv
 
-__all__ = ["evaluate_policy", "EpisodeStats"]
+__all__ = ["evaluate_controller", "wilson_interval", "t_interval", "pool_runs", "load_agent"]
 
 
-def evaluate_policy(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=None, near=0.5,
-                    max_episode_steps=None, record=0):
+def wilson_interval(successes, n, confidence=0.95):
+    """Wilson score interval ``(lo, hi)`` for a binomial proportion (NaNs for ``n = 0``)."""
+    from scipy.stats import binomtest
+
+    if n <= 0:
+        return (float("nan"), float("nan"))
+    ci = binomtest(int(successes), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
+    return (float(ci.low), float(ci.high))
+
+
+def t_interval(values, confidence=0.95):
+    """Student's t interval ``(lo, hi)`` for the mean of the finite ``values`` (NaNs for fewer
+    than 2; the mean itself, twice, when they are all equal)."""
+    from scipy.stats import t
+
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size < 2:
+        return (float("nan"), float("nan"))
+    m, se = float(np.mean(v)), float(np.std(v, ddof=1) / math.sqrt(v.size))
+    if se == 0.0:
+        return (m, m)
+    lo, hi = t.interval(confidence, v.size - 1, loc=m, scale=se)
+    return (float(lo), float(hi))
+
+
+def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=None, near=0.5,
+                        max_episode_steps=None, record=0):
     """Run ``n_episodes`` seeded episodes (one batched vector env, member ``i`` seeded
-    ``seed + i``) of ``policy`` and summarise them.
+    ``seed + i``) of ``policy`` (any object with ``predict(obs, deterministic=True)``
+    returning ``(actions, state)`` for a batch of observations) and summarise them.
 
     Returns a dict with ``success_rate``, ``mean_time_in_envelope_s``, ``mean_cost`` (mean over
     episodes of the summed quadratic deviation cost ``Σ_k Σ_i w_i (δx_i/s_i)²`` per decision),
     ``mean_effort`` (mean of ``a²`` over decisions and action components), ``terminated_rate``,
-    and, when ``record > 0``, the first ``record`` deviation trajectories.
-    ``mean_final_deviation`` is NaN when every episode terminated (``null`` in the JSON files).
+    95 % intervals ``success_rate_ci95`` (Wilson), ``mean_cost_ci95`` and
+    ``mean_time_in_envelope_ci95`` (t), and, when ``record > 0``, the first ``record`` deviation
+    trajectories. ``mean_final_deviation`` is NaN when every episode terminated (``null`` in the
+    JSON files). (Not SB3's ``evaluate_policy``, which returns the mean and std of the return.)
 
     A policy with a ``check_compatible(observation_space, action_space, env_id)`` method (e.g.
-    :class:`controllers.ppo.SB3Policy`) is checked against the environment first: a model
+    :class:`controllers.rl.SB3Policy`) is checked against the environment first: a model
     trained on another environment is refused with a ValueError naming the mismatch.
     """
     env_kwargs = dict(env_kwargs or {})
@@ -80,9 +126,12 @@ def evaluate_policy(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=None, 
     success = alive & (dist <= near)
     out = {
         "success_rate": float(np.mean(success)),
+        "success_rate_ci95": wilson_interval(int(np.sum(success)), n_episodes),
         "terminated_rate": float(np.mean(~alive)),
         "mean_time_in_envelope_s": float(np.mean(t_in)),
+        "mean_time_in_envelope_ci95": t_interval(t_in),
         "mean_cost": float(np.mean(cost)),
+        "mean_cost_ci95": t_interval(cost),
         "mean_effort": float(np.sum(effort) / max(np.sum(count), 1)),
         "mean_final_deviation": float(np.mean(dist[alive])) if alive.any() else float("nan"),
         "episodes": int(n_episodes),
@@ -91,6 +140,30 @@ def evaluate_policy(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=None, 
     if record:
         out["trajectories"] = np.array(traj)  # (steps, record, n)
         out["dt"] = core.dt
+    return out
+
+
+#: the metrics pooled over training runs by :func:`pool_runs`, with the key of their interval
+POOLED = {"success_rate": "success_rate_ci95", "mean_time_in_envelope_s": "mean_time_in_envelope_ci95",
+          "mean_cost": "mean_cost_ci95", "mean_effort": "mean_effort_ci95", "terminated_rate": "terminated_rate_ci95"}
+
+
+def pool_runs(results):
+    """Pool the :func:`evaluate_controller` results of several training runs (seeds) of one
+    agent: each metric's mean over the runs with a t interval over the runs (``<metric>_ci95``;
+    the success rate's interval clipped to [0, 1]), and ``runs`` = their number."""
+    if len(results) == 1:
+        return dict(results[0], runs=1)
+    out = {"runs": len(results), "episodes": results[0]["episodes"], "episode_s": results[0]["episode_s"]}
+    for k, ci in POOLED.items():
+        v = [r[k] for r in results]
+        out[k] = float(np.mean(v))
+        lo, hi = t_interval(v)
+        if k.endswith("rate"):
+            lo, hi = max(0.0, lo), min(1.0, hi)
+        out[ci] = (lo, hi)
+    fd = [r["mean_final_deviation"] for r in results if np.isfinite(r["mean_final_deviation"])]
+    out["mean_final_deviation"] = float(np.mean(fd)) if fd else float("nan")
     return out
 
 
@@ -131,8 +204,9 @@ def lqr_weights(task):
 AVERAGED_LQR_SETTINGS = {"hawkmoth": (2, 1000.0), "bird": (2, 1.0)}
 
 
-def classical_designs(alias, task, D, r_scale=None):
-    """Averaged LQR and Floquet-LQR for one env, with predicted and measured multipliers.
+def classical_designs(alias, task, D, r_scale=None, multipliers=True):
+    """Averaged LQR and Floquet-LQR for one env, with predicted and (``multipliers``) measured
+    closed-loop multipliers: ``out["designs"][name] = (design, measured μ or None, residual)``.
 
     ``r_scale`` multiplies the averaged design's R (default: :data:`AVERAGED_LQR_SETTINGS`).
     """
@@ -146,23 +220,125 @@ def classical_designs(alias, task, D, r_scale=None):
     maps = interval_maps(task, D)
     out = {"averaged_model": am, "maps": maps, "designs": {}}
     for des in (averaged_lqr(am.A, am.B, Q, R * r_scale, D_avg, task.trim.period), floquet_lqr(maps, Q, R)):
-        mu, _, resid = closed_loop_monodromy(task, des.K, saturate=False)
+        mu, resid = None, None
+        if multipliers:
+            mu, _, resid = closed_loop_monodromy(task, des.K, saturate=False)
         out["designs"][des.name] = (des, mu, resid)
     return out
 
 
-def _ppo_policy(alias, ppo_dir):
-    """The PPO policy saved by ``train.py`` in ``<ppo_dir>/<alias>/`` (None when there is no
-    ``model.zip``). Refuses (FileNotFoundError / ValueError) a model without its
-    ``vecnormalize.pkl``, statistics of another model, or a model of another environment."""
+# ---------------------------------------------------------------------------------------------
+# agents: saved SB3 runs of any algorithm, or a factory of predict()-objects
+# ---------------------------------------------------------------------------------------------
+#: the rows ``--controllers`` picks from
+CONTROLLERS = ("open_loop", "averaged_lqr", "floquet_lqr", "agents")
+_FACTORY_RE = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*")
+
+
+def _env_of(policy, env_ids):
+    """The env an SB3 policy belongs to: its run's ``env_id``, else the only env of
+    ``env_ids`` whose spaces it fits (None when it fits none)."""
+    env_id = policy.meta.get("env_id")
+    if env_id:
+        return env_id
+    fits = []
+    for e in env_ids:
+        env = gym.make(e)
+        try:
+            policy.check_compatible(env.observation_space, env.action_space, e)
+            fits.append(e)
+        except ValueError:
+            pass
+        finally:
+            env.close()
+    return fits[0] if len(fits) == 1 else None
+
+
+def load_agent(spec, env_ids):
+    """The policies an ``--agent`` spec names, as ``[(env_id, label, policy), ...]``.
+
+    ``spec`` is ``[LABEL=]PATH`` — a run directory, a ``latest`` pointer, or a model ``.zip`` of
+    any stable-baselines3 algorithm (the algorithm read from the run or the model file; the
+    ``VecNormalize`` statistics paired with the model are loaded, a model without them is
+    refused) — or ``[LABEL=]module:factory``, where ``factory(env_id)`` (or ``factory()``)
+    returns an object with ``predict(obs, deterministic=True) -> (actions, state)`` for a batch of
+    observations; it is evaluated on every env of ``env_ids``. Labels default to the algorithm
+    name (``PPO``, ``SAC``, ...) or the factory's ``name`` attribute or ``module:factory``.
+
+    Raises FileNotFoundError / ValueError / ImportError / AttributeError / TypeError naming the
+    problem; an SB3 agent trained on an env outside ``env_ids`` gives ``[]``.
+    """
+    import importlib
+    import inspect
     from pathlib import Path
 
-    from .ppo import SB3Policy
+    label, _, target = spec.rpartition("=") if "=" in spec and not Path(spec).exists() else ("", "", spec)
+    if _FACTORY_RE.fullmatch(target) and not Path(target).exists():
+        mod_name, _, attr = target.partition(":")
+        obj = importlib.import_module(mod_name)
+        for part in attr.split("."):
+            obj = getattr(obj, part)
+        if not callable(obj):
+            raise TypeError(f"{target} is not callable")
+        try:
+            takes_env = len(inspect.signature(obj).parameters) > 0
+        except (TypeError, ValueError):
+            takes_env = True
+        out = []
+        for e in env_ids:
+            pol = obj(e) if takes_env else obj()
+            if not callable(getattr(pol, "predict", None)):
+                raise TypeError(f"{target}({e!r}) returned {type(pol).__name__}, which has no predict(obs, deterministic=True)")
+            out.append((e, label or getattr(pol, "name", None) or target, pol))
+        return out
+    from .rl import SB3Policy
 
-    d = Path(ppo_dir) / alias
-    if not (d / "model.zip").exists():
-        return None
-    return SB3Policy.from_run(d, env_id=ALIASES[alias])
+    pol = SB3Policy.from_run(target)
+    env_id = _env_of(pol, env_ids)
+    if env_id is None or env_id not in env_ids:
+        return []
+    pol.check_compatible(*_spaces(env_id), env_id)
+    pol.name = label or pol.name
+    return [(env_id, pol.name, pol)]
+
+
+def _spaces(env_id):
+    env = gym.make(env_id)
+    try:
+        return env.observation_space, env.action_space
+    finally:
+        env.close()
+
+
+def default_agents(alias, runs):
+    """The latest saved run of each algorithm ``train.py`` trains on env ``alias``:
+    ``<runs>/<alias>__<algo>/latest`` (and, for PPO, the older layout ``<runs>/<alias>/``).
+    Returns ``[(label, policy), ...]``; raises like :func:`load_agent` for a run it cannot
+    evaluate faithfully (no statistics, another env)."""
+    from .rl import ALGOS, SB3Policy, latest_pointer
+
+    out = []
+    for algo in ALGOS:
+        ptr = latest_pointer(runs, alias, algo)
+        path = ptr if (ptr.is_symlink() or ptr.exists()) else None
+        if path is None and algo == "ppo" and (runs / alias / "model.zip").exists():
+            path = runs / alias
+        if path is not None:
+            pol = SB3Policy.from_run(path, env_id=ALIASES[alias])
+            out.append((pol.name, pol))
+    return out
+
+
+def _pct(r, key="success_rate"):
+    lo, hi = r.get(key + "_ci95", (float("nan"),) * 2)
+    ci = f" [{lo:.0%}, {hi:.0%}]" if np.isfinite(lo) else ""
+    return f"{r[key]:.0%}{ci}"
+
+
+def _num(r, key, ci_key, fmt):
+    lo, hi = r.get(ci_key, (float("nan"),) * 2)
+    ci = f" [{lo:{fmt}}, {hi:{fmt}}]" if np.isfinite(lo) else ""
+    return f"{r[key]:{fmt}}{ci}"
 
 
 def main(argv=None):
@@ -170,91 +346,120 @@ def main(argv=None):
     import json
     from pathlib import Path
 
-    from flapenv.reproduce.common import jsonable
+    from tqdm.auto import tqdm
 
     from .policies import LinearPolicy, ZeroPolicy
+    from .rl import strict_json
 
     ap = argparse.ArgumentParser(prog="python -m controllers.evaluate", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--env", nargs="+", default=["hawkmoth", "bird"], choices=list(ALIASES))
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=20_000)
-    ap.add_argument("--ppo-dir", type=Path, default=Path("runs"), help="where train.py saved runs/<env>/model.zip")
+    ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS,
+                    help="which rows to run (default: all)")
+    ap.add_argument("--agent", action="append", default=None, metavar="[LABEL=]RUN|MODEL.zip|module:factory",
+                    help="an agent to evaluate (repeatable): a train.py run directory or latest pointer or an SB3 "
+                         "model .zip of any algorithm (its VecNormalize statistics required), or module:factory "
+                         "returning a predict()-policy; runs of one algorithm on one env are pooled over seeds. "
+                         "Default: <runs>/<env>__<algo>/latest for ppo, sac, td3")
+    ap.add_argument("--runs", "--ppo-dir", dest="runs", type=Path, default=Path("runs"),
+                    help="where train.py keeps its runs (default runs)")
+    ap.add_argument("--no-multipliers", action="store_true", help="skip the closed-loop Floquet multiplier analysis")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--figures", type=Path, default=None)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS))
+    ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
-    ppo_policies = {}
-    for alias in args.env:  # before the (slow) designs: refuse a bad run directory at once
-        try:
-            ppo_policies[alias] = _ppo_policy(alias, args.ppo_dir)
-        except (FileNotFoundError, ValueError) as exc:
-            ap.error(f"PPO for {alias}: {exc}")
-        if ppo_policies[alias] is None:
-            print(f"(no PPO for {alias}: {args.ppo_dir / alias / 'model.zip'} not found; run train.py first)")
+    env_ids = [ALIASES[a] for a in args.env]
+    ctrl = set(args.controllers)
+    agents = {e: {} for e in env_ids}  # env_id -> label -> [policy per run]
+    if "agents" in ctrl:  # before the (slow) designs: refuse a bad run at once
+        if args.agent:
+            for spec in args.agent:
+                try:
+                    found = load_agent(spec, env_ids)
+                except (FileNotFoundError, ValueError, ImportError, AttributeError, TypeError) as exc:
+                    ap.error(f"--agent {spec}: {exc}")
+                if not found:
+                    print(f"(--agent {spec}: trained on an env outside --env {' '.join(args.env)}; left out)")
+                for env_id, label, pol in found:
+                    agents[env_id].setdefault(label, []).append(pol)
+        else:
+            for alias in args.env:
+                try:
+                    found = default_agents(alias, args.runs)
+                except (FileNotFoundError, ValueError) as exc:
+                    ap.error(f"agent for {alias}: {exc}")
+                if not found:
+                    print(f"(no trained agent for {alias}: no {args.runs}/{alias}__<algo>/latest; run train.py first)")
+                for label, pol in found:
+                    agents[ALIASES[alias]].setdefault(label, []).append(pol)
 
+    classical = [c for c in ("open_loop", "averaged_lqr", "floquet_lqr") if c in ctrl]
+    total = sum((len(classical) + sum(len(v) for v in agents[e].values())) * len(args.scenarios) for e in env_ids)
+    bar = tqdm(total=total, unit="eval", disable=True if args.no_progress else None)
     results, multipliers, lines = {}, {}, []
     for alias in args.env:
         env_id = ALIASES[alias]
         env = gym.make(env_id).unwrapped
         task, D = env.task, env.core.cfg.decisions_per_wingbeat
-        cd = classical_designs(alias, task, D)
-        am = cd["averaged_model"]
-        T = task.trim.period
-        pols = {"open loop": ZeroPolicy(task.n_action)}
-        mult = {"open_loop": {"floquet": task.trim.multipliers, "floquet_exponents": task.trim.exponents,
-                              "averaged_eigenvalues": am.eigenvalues,
-                              "averaged_predicted_multipliers": np.exp(am.eigenvalues * T)}}
-        for name, (des, mu, resid) in cd["designs"].items():
-            pols[name] = LinearPolicy.from_design(des, task)
-            mult[name] = {"predicted": des.predicted_multipliers, "measured": mu,
-                          "predicted_spectral_radius": float(np.max(np.abs(des.predicted_multipliers))),
-                          "measured_spectral_radius": float(np.max(np.abs(mu))), "fixed_point_residual": resid}
-        ppo = ppo_policies[alias]
-        if ppo is not None:
-            pols["PPO"] = ppo
-        # where averaging mispredicts: higher gain (smaller R)
-        sweep = []
-        from .linear import averaged_lqr, closed_loop_monodromy
-
-        Q, R = lqr_weights(task)
-        D_avg = AVERAGED_LQR_SETTINGS[alias][0]
-        for r_scale in (1e4, 1e3, 1e2, 1e1, 1.0, 1e-1):
-            des = averaged_lqr(am.A, am.B, Q, R * r_scale, D_avg, T)
-            mu, _, _ = closed_loop_monodromy(task, des.K, saturate=False)
-            sweep.append({"R_scale": r_scale, "predicted_spectral_radius": float(np.max(np.abs(des.predicted_multipliers))),
-                          "measured_spectral_radius": float(np.max(np.abs(mu))),
-                          "predicted": des.predicted_multipliers, "measured": mu})
-        mult["averaged_LQR_gain_sweep"] = sweep
-        multipliers[env_id] = mult
+        rows = {}  # key -> (label, [policies])
+        if "open_loop" in ctrl:
+            rows["open_loop"] = ("open loop", [ZeroPolicy(task.n_action)])
+        mult = None
+        if {"averaged_lqr", "floquet_lqr"} & ctrl or not args.no_multipliers:
+            bar.set_description(f"{alias}: designs")
+            cd = classical_designs(alias, task, D, multipliers=not args.no_multipliers)
+            for name, (des, mu, resid) in cd["designs"].items():
+                key = name.replace(" ", "_")
+                if key.lower() in ctrl:
+                    rows[key] = (name, [LinearPolicy.from_design(des, task)])
+            if not args.no_multipliers:
+                mult = _multipliers(alias, task, cd)
+                multipliers[env_id] = mult
+        for label, pols in agents[env_id].items():
+            rows[label.replace(" ", "_")] = (label, pols)
         res_env = {}
-        for pname, pol in pols.items():
-            key = pname.replace(" ", "_")
+        for key, (label, pols) in rows.items():
             res_env[key] = {}
             for sc in args.scenarios:
-                r = evaluate_policy(pol, env_id, args.episodes, seed=args.seed, env_kwargs=SCENARIOS[sc][alias],
-                                    record=1 if sc == "nominal" else 0)
-                traj = r.pop("trajectories", None)
+                bar.set_description(f"{alias}: {label}, {sc}")
+                per_run = []
+                for pol in pols:
+                    per_run.append(evaluate_controller(pol, env_id, args.episodes, seed=args.seed,
+                                                       env_kwargs=SCENARIOS[sc][alias], record=1 if sc == "nominal" else 0))
+                    bar.update(1)
+                trajs = [r.pop("trajectories", None) for r in per_run]
+                r = pool_runs(per_run)
+                if len(pols) > 1:
+                    r["per_run"] = [dict(source=getattr(p, "source", None), **{k: x[k] for k in POOLED})
+                                    for p, x in zip(pols, per_run)]
                 if sc == "nominal":
                     res_env[key].update({k: v for k, v in r.items() if k != "dt"})
-                    res_env[key]["_trajectory"] = traj
+                    res_env[key]["_trajectory"] = trajs[0]
                 else:
-                    res_env[key][sc] = {k: r[k] for k in ("success_rate", "mean_time_in_envelope_s", "mean_cost", "mean_effort")}
-                lines.append((env_id, pname, sc, r))
+                    res_env[key][sc] = {k: r[k] for k in (*POOLED, *POOLED.values()) if k in r}
+                name = label if len(pols) == 1 else f"{label} ({len(pols)} runs)"
+                lines.append((env_id, name, sc, r))
         results[env_id] = res_env
         if args.figures:
             _figures(args.figures, alias, task, mult, res_env)
+    bar.close()
 
-    print("| env | controller | scenario | success | time in envelope [s] | mean cost | mean effort |")
+    print("| env | controller | scenario | success [95 % CI] | time in envelope [s] | mean cost [95 % CI] | mean effort |")
     print("|---|---|---|---|---|---|---|")
-    for env_id, pname, sc, r in lines:
-        print(f"| {env_id} | {pname} | {sc} | {r['success_rate']:.0%} | {r['mean_time_in_envelope_s']:.2f} / "
-              f"{r['episode_s']:.2f} | {r['mean_cost']:.2f} | {r['mean_effort']:.4f} |")
-    print("\nClosed-loop Floquet multipliers (spectral radius): predicted by the design vs measured on the full model")
-    print("| env | controller | predicted | measured |")
-    print("|---|---|---|---|")
+    for env_id, name, sc, r in lines:
+        print(f"| {env_id} | {name} | {sc} | {_pct(r)} | {r['mean_time_in_envelope_s']:.2f} / {r['episode_s']:.2f} | "
+              f"{_num(r, 'mean_cost', 'mean_cost_ci95', '.3g')} | {r['mean_effort']:.4f} |")
+    if any(" runs)" in ln[1] for ln in lines):
+        print("(n runs: mean over the training runs, 95 % t interval over the runs)")
+    if multipliers:
+        print("\nClosed-loop Floquet multipliers (spectral radius): predicted by the design vs measured on the full model")
+        print("| env | controller | predicted | measured |")
+        print("|---|---|---|---|")
     for env_id, mult in multipliers.items():
         ol = mult["open_loop"]
         print(f"| {env_id} | open loop (averaged vs Floquet) | {np.max(np.abs(ol['averaged_predicted_multipliers'])):.4f} | "
@@ -268,43 +473,73 @@ def main(argv=None):
     if args.json:
         clean = {e: {c: {k: v for k, v in d.items() if not k.startswith("_")} for c, d in r.items()} for e, r in results.items()}
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(jsonable({"results": clean, "multipliers": multipliers,
-                                                  "episodes": args.episodes, "seed": args.seed}), indent=1))
+        args.json.write_text(json.dumps(strict_json({"results": clean, "multipliers": multipliers,
+                                                     "episodes": args.episodes, "seed": args.seed}),
+                                        indent=1, allow_nan=False))
         print(f"\nwrote {args.json}")
     return 0
 
 
+def _multipliers(alias, task, cd):
+    """Open-loop, designed and measured closed-loop multipliers, and the averaged-LQR gain sweep
+    (where averaging mispredicts: higher gain, smaller R)."""
+    from .linear import averaged_lqr, closed_loop_monodromy
+
+    am = cd["averaged_model"]
+    T = task.trim.period
+    mult = {"open_loop": {"floquet": task.trim.multipliers, "floquet_exponents": task.trim.exponents,
+                          "averaged_eigenvalues": am.eigenvalues,
+                          "averaged_predicted_multipliers": np.exp(am.eigenvalues * T)}}
+    for name, (des, mu, resid) in cd["designs"].items():
+        mult[name] = {"predicted": des.predicted_multipliers, "measured": mu,
+                      "predicted_spectral_radius": float(np.max(np.abs(des.predicted_multipliers))),
+                      "measured_spectral_radius": float(np.max(np.abs(mu))), "fixed_point_residual": resid}
+    sweep = []
+    Q, R = lqr_weights(task)
+    D_avg = AVERAGED_LQR_SETTINGS[alias][0]
+    for r_scale in (1e4, 1e3, 1e2, 1e1, 1.0, 1e-1):
+        des = averaged_lqr(am.A, am.B, Q, R * r_scale, D_avg, T)
+        mu, _, _ = closed_loop_monodromy(task, des.K, saturate=False)
+        sweep.append({"R_scale": r_scale, "predicted_spectral_radius": float(np.max(np.abs(des.predicted_multipliers))),
+                      "measured_spectral_radius": float(np.max(np.abs(mu))),
+                      "predicted": des.predicted_multipliers, "measured": mu})
+    mult["averaged_LQR_gain_sweep"] = sweep
+    return mult
+
+
 def _figures(out, alias, task, mult, res_env):
+    """The multiplier and gain-sweep plots (when ``mult``) and the trajectories."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(1, 2, figsize=(11, 5))
-    th = np.linspace(0, 2 * np.pi, 200)
-    for a in ax:
-        a.plot(np.cos(th), np.sin(th), "k-", lw=0.8)
-        a.set_aspect("equal")
-        a.axhline(0, color="0.85", lw=0.5)
-        a.axvline(0, color="0.85", lw=0.5)
-        a.set_xlabel("Re μ")
-        a.set_ylabel("Im μ")
-    ol = mult["open_loop"]
-    ax[0].plot(ol["floquet"].real, ol["floquet"].imag, "ko", label="Floquet (full model)")
-    ax[0].plot(ol["averaged_predicted_multipliers"].real, ol["averaged_predicted_multipliers"].imag, "rx", ms=9,
-               label="exp(λ_avg T) (averaged)")
-    ax[0].set_title(f"{alias}: open loop")
-    for name, mk in (("averaged LQR", "s"), ("Floquet LQR", "^")):
-        m = mult[name]
-        ax[1].plot(m["predicted"].real, m["predicted"].imag, mk, mfc="none", ms=9, label=f"{name}: predicted")
-        ax[1].plot(m["measured"].real, m["measured"].imag, mk, ms=5, label=f"{name}: measured")
-    ax[1].set_title(f"{alias}: closed loop")
-    for a in ax:
-        a.legend(fontsize=8, loc="lower left")
-    fig.tight_layout()
-    fig.savefig(out / f"{alias}_multipliers.png", dpi=120)
-    plt.close(fig)
+    if mult is not None:
+        fig, ax = plt.subplots(1, 2, figsize=(11, 5))
+        th = np.linspace(0, 2 * np.pi, 200)
+        for a in ax:
+            a.plot(np.cos(th), np.sin(th), "k-", lw=0.8)
+            a.set_aspect("equal")
+            a.axhline(0, color="0.85", lw=0.5)
+            a.axvline(0, color="0.85", lw=0.5)
+            a.set_xlabel("Re μ")
+            a.set_ylabel("Im μ")
+        ol = mult["open_loop"]
+        ax[0].plot(ol["floquet"].real, ol["floquet"].imag, "ko", label="Floquet (full model)")
+        ax[0].plot(ol["averaged_predicted_multipliers"].real, ol["averaged_predicted_multipliers"].imag, "rx", ms=9,
+                   label="exp(λ_avg T) (averaged)")
+        ax[0].set_title(f"{alias}: open loop")
+        for name, mk in (("averaged LQR", "s"), ("Floquet LQR", "^")):
+            m = mult[name]
+            ax[1].plot(m["predicted"].real, m["predicted"].imag, mk, mfc="none", ms=9, label=f"{name}: predicted")
+            ax[1].plot(m["measured"].real, m["measured"].imag, mk, ms=5, label=f"{name}: measured")
+        ax[1].set_title(f"{alias}: closed loop")
+        for a in ax:
+            a.legend(fontsize=8, loc="lower left")
+        fig.tight_layout()
+        fig.savefig(out / f"{alias}_multipliers.png", dpi=120)
+        plt.close(fig)
 
     fig, axs = plt.subplots(task.n_state, 1, figsize=(8, 1.8 * task.n_state), sharex=True)
     for name, r in res_env.items():
@@ -324,6 +559,8 @@ def _figures(out, alias, task, mult, res_env):
     fig.savefig(out / f"{alias}_trajectories.png", dpi=120)
     plt.close(fig)
 
+    if mult is None:
+        return
     sw = mult["averaged_LQR_gain_sweep"]
     fig, a = plt.subplots(figsize=(5, 3.5))
     rs = [s["R_scale"] for s in sw]

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import flapenv
-from controllers.evaluate import evaluate_policy
+from controllers.evaluate import evaluate_controller
 from controllers.linear import closed_loop_monodromy, floquet_lqr, interval_maps, periodic_dlqr
 from controllers.policies import LinearPolicy, ZeroPolicy
 from flapenv.envs.hawkmoth import HawkmothTask
@@ -60,8 +60,8 @@ def test_linear_policy_reads_phase_and_scales(hawkmoth):
 def test_lqr_succeeds_where_open_loop_fails(hawkmoth):
     task, maps, Q, R = hawkmoth
     pol = LinearPolicy.from_design(floquet_lqr(maps, Q, R), task)
-    closed = evaluate_policy(pol, flapenv.HAWKMOTH_ID, 20, seed=123)
-    open_ = evaluate_policy(ZeroPolicy(2), flapenv.HAWKMOTH_ID, 20, seed=123)
+    closed = evaluate_controller(pol, flapenv.HAWKMOTH_ID, 20, seed=123)
+    open_ = evaluate_controller(ZeroPolicy(2), flapenv.HAWKMOTH_ID, 20, seed=123)
     assert closed["success_rate"] == 1.0 and open_["success_rate"] == 0.0
     assert open_["mean_time_in_envelope_s"] < closed["mean_time_in_envelope_s"]
 
@@ -96,7 +96,7 @@ def test_floquet_lqr_stabilises_both_models(designs):
 
 
 def test_ppo_smoke_train_save_reload_evaluate(tmp_path):
-    from controllers.ppo import PPOConfig, SB3Policy, make_ppo, make_training_env
+    from controllers.rl import PPOConfig, SB3Policy, make_ppo, make_training_env
 
     cfg = PPOConfig(n_envs=8, n_steps=32, batch_size=64, n_epochs=1, total_timesteps=512)
     env = make_training_env(flapenv.HAWKMOTH_ID, cfg.n_envs, seed=0)
@@ -106,7 +106,7 @@ def test_ppo_smoke_train_save_reload_evaluate(tmp_path):
     model.save(tmp_path / "m")
     env.save(str(tmp_path / "vn.pkl"))
     pol = SB3Policy.load(tmp_path / "m.zip", tmp_path / "vn.pkl")
-    res = evaluate_policy(pol, flapenv.HAWKMOTH_ID, 4, seed=0, max_episode_steps=8)
+    res = evaluate_controller(pol, flapenv.HAWKMOTH_ID, 4, seed=0, max_episode_steps=8)
     assert 0.0 <= res["success_rate"] <= 1.0 and np.isfinite(res["mean_cost"])
     a1, _ = pol.predict(np.zeros(10, np.float32))
     a2, _ = SB3Policy(model, env).predict(np.zeros(10, np.float32))  # live statistics
@@ -114,53 +114,153 @@ def test_ppo_smoke_train_save_reload_evaluate(tmp_path):
     np.testing.assert_allclose(a1, a2, atol=1e-6)  # the saved statistics are the live ones
 
 
-# --- issue 10, point 16: controllers.evaluate refuses a PPO run it cannot evaluate faithfully ----
-def _saved_untrained(env_id, run_dir):
-    from controllers.ppo import PPOConfig, make_ppo, make_training_env, save_pair
+# --- issue 10, point 16: controllers.evaluate refuses a run it cannot evaluate faithfully -------
+def _saved_untrained(env_id, run_dir, algo="ppo", seed=0):
+    from controllers.rl import PPOConfig, SACConfig, make_model, make_training_env, save_pair
 
-    env = make_training_env(env_id, 2, seed=0)
-    model = make_ppo(env, PPOConfig(n_envs=2, n_steps=8, batch_size=16, n_epochs=1), seed=0)
+    env = make_training_env(env_id, 2, seed=seed, norm_reward=algo == "ppo")
+    cfg = PPOConfig(n_envs=2, n_steps=8, batch_size=16, n_epochs=1) if algo == "ppo" else \
+        SACConfig(n_envs=2, buffer_size=64, net_arch=(8, 8))
+    model = make_model(algo, env, cfg, seed=seed)
     run_dir.mkdir(parents=True)
     save_pair(model, env, run_dir / "model.zip")
     env.close()
+    return run_dir
 
 
 @pytest.fixture(scope="module")
-def ppo_runs(tmp_path_factory):
-    root = tmp_path_factory.mktemp("ppo_runs")
-    _saved_untrained(flapenv.HAWKMOTH_ID, root / "ok" / "hawkmoth")
-    _saved_untrained(flapenv.BIRD_ID, root / "swapped" / "hawkmoth")  # a bird model in the hawkmoth slot
+def saved_runs(tmp_path_factory):
+    from controllers.rl import point_latest
+
+    root = tmp_path_factory.mktemp("runs")
+    _saved_untrained(flapenv.HAWKMOTH_ID, root / "hawkmoth__ppo__s0__20250101-000000")
+    point_latest(root / "hawkmoth__ppo" / "latest", root / "hawkmoth__ppo__s0__20250101-000000")
+    _saved_untrained(flapenv.HAWKMOTH_ID, root / "hawkmoth__ppo__s1__20250101-000001", seed=1)
+    _saved_untrained(flapenv.HAWKMOTH_ID, root / "sac_zip_only", algo="sac")  # no run JSON: algo from the zip
+    _saved_untrained(flapenv.BIRD_ID, root / "swapped" / "hawkmoth")  # older layout, a bird model in the hawkmoth slot
     return root
 
 
-def test_evaluate_refuses_run_without_vecnormalize(ppo_runs, tmp_path):
+def test_default_agents_follow_the_latest_pointer(saved_runs, tmp_path):
+    from controllers.evaluate import default_agents
+    from controllers.rl import SB3Policy
+
+    (label, pol), = default_agents("hawkmoth", saved_runs)
+    assert label == "PPO" and pol.vn is not None and "s0__" in pol.source
+    assert default_agents("bird", saved_runs) == []  # no bird run: agents are left out, as before
+    # the older layout runs/<env>/model.zip is still found
+    legacy = tmp_path / "legacy"
+    _saved_untrained(flapenv.HAWKMOTH_ID, legacy / "hawkmoth")
+    (label, pol), = default_agents("hawkmoth", legacy)
+    assert isinstance(pol, SB3Policy) and label == "PPO"
+
+
+def test_evaluate_refuses_run_without_vecnormalize(saved_runs, tmp_path):
     import shutil
 
-    from controllers.evaluate import _ppo_policy, main
+    from controllers.evaluate import default_agents, main
 
-    assert _ppo_policy("hawkmoth", ppo_runs / "ok").vn is not None
-    assert _ppo_policy("bird", ppo_runs / "ok") is None  # no bird run: PPO is left out, as before
-    d = tmp_path / "hawkmoth"
+    d = tmp_path / "hawkmoth__ppo__s0__20250101-000000"
     d.mkdir()
-    shutil.copy(ppo_runs / "ok" / "hawkmoth" / "model.zip", d / "model.zip")
+    shutil.copy(saved_runs / "hawkmoth__ppo__s0__20250101-000000" / "model.zip", d / "model.zip")
+    from controllers.rl import point_latest
+
+    point_latest(tmp_path / "hawkmoth__ppo" / "latest", d)
     # before: loaded without statistics and scored on raw observations
     with pytest.raises(FileNotFoundError, match="vecnormalize.pkl"):
-        _ppo_policy("hawkmoth", tmp_path)
-    with pytest.raises(SystemExit) as ex:  # the command refuses before computing anything
-        main(["--env", "hawkmoth", "--ppo-dir", str(tmp_path)])
-    assert ex.value.code == 2
+        default_agents("hawkmoth", tmp_path)
+    for argv in (["--runs", str(tmp_path)], ["--agent", str(d / "model.zip")]):
+        with pytest.raises(SystemExit) as ex:  # the command refuses before computing anything
+            main(["--env", "hawkmoth"] + argv)
+        assert ex.value.code == 2
 
 
-def test_evaluate_refuses_model_of_another_env(ppo_runs):
-    from controllers.evaluate import _ppo_policy
-    from controllers.ppo import SB3Policy
+def test_evaluate_refuses_model_of_another_env(saved_runs):
+    from controllers.evaluate import default_agents
+    from controllers.rl import SB3Policy
 
     # before: a numpy broadcast error deep inside the episode loop
     with pytest.raises(ValueError, match=r"observation shape \(8,\).*HawkmothHover.*\(10,\)"):
-        _ppo_policy("hawkmoth", ppo_runs / "swapped")
-    pol = SB3Policy.load(ppo_runs / "swapped" / "hawkmoth" / "model.zip", ppo_runs / "swapped" / "hawkmoth" / "vecnormalize.pkl")
+        default_agents("hawkmoth", saved_runs / "swapped")
+    run = saved_runs / "swapped" / "hawkmoth"
+    pol = SB3Policy.load(run / "model.zip", run / "vecnormalize.pkl")
     with pytest.raises(ValueError, match="another environment"):
-        evaluate_policy(pol, flapenv.HAWKMOTH_ID, 2, seed=0, max_episode_steps=2)
+        evaluate_controller(pol, flapenv.HAWKMOTH_ID, 2, seed=0, max_episode_steps=2)
+
+
+def test_agent_of_any_sb3_algorithm_from_a_bare_zip(saved_runs):
+    from controllers.evaluate import load_agent
+    from controllers.rl import detect_algo
+
+    zp = saved_runs / "sac_zip_only" / "model.zip"
+    assert detect_algo(zp) == "sac" and detect_algo(saved_runs / "swapped" / "hawkmoth" / "model.zip") == "ppo"
+    (env_id, label, pol), = load_agent(str(zp), [flapenv.HAWKMOTH_ID, flapenv.BIRD_ID])  # env from the spaces
+    assert (env_id, label, type(pol.model).__name__) == (flapenv.HAWKMOTH_ID, "SAC", "SAC")
+    assert load_agent(str(zp), [flapenv.BIRD_ID]) == []  # trained on an env outside --env
+    (_, label, _), = load_agent(f"mine={zp}", [flapenv.HAWKMOTH_ID])
+    assert label == "mine"
+
+
+def test_evaluate_command_pools_seeds_and_takes_a_policy_factory(saved_runs, tmp_path, monkeypatch, capsys):
+    import json
+
+    from controllers.evaluate import main
+
+    (tmp_path / "my_policies.py").write_text(
+        "from controllers.policies import ZeroPolicy\n"
+        "def make(env_id):\n"
+        "    return ZeroPolicy(2)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "ev.json"
+    assert main(["--env", "hawkmoth", "--controllers", "agents", "--no-multipliers", "--episodes", "6",
+                 "--scenarios", "nominal", "--no-progress", "--json", str(out),
+                 "--agent", str(saved_runs / "hawkmoth__ppo" / "latest"),
+                 "--agent", str(saved_runs / "hawkmoth__ppo__s1__20250101-000001"),
+                 "--agent", "zero=my_policies:make"]) == 0
+    text = capsys.readouterr().out
+    assert "| PPO (2 runs) | nominal |" in text and "| zero | nominal | 0% [0%, 39%] |" in text
+    assert "multipliers" not in text.lower()
+    res = json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict JSON {c}"))["results"]
+    ppo = res[flapenv.HAWKMOTH_ID]["PPO"]
+    assert ppo["runs"] == 2 and len(ppo["per_run"]) == 2 and set(res[flapenv.HAWKMOTH_ID]) == {"PPO", "zero"}
+    rates = [r["success_rate"] for r in ppo["per_run"]]
+    assert ppo["success_rate"] == pytest.approx(np.mean(rates))
+    lo, hi = ppo["mean_cost_ci95"]  # t interval over the two runs
+    assert lo <= ppo["mean_cost"] <= hi
+    with pytest.raises(SystemExit) as ex:
+        main(["--env", "hawkmoth", "--controllers", "agents", "--agent", "no_such_module_xyz:make"])
+    assert ex.value.code == 2 and "no_such_module_xyz" in capsys.readouterr().err
+
+
+def test_confidence_intervals():
+    from scipy.stats import binomtest, t
+
+    from controllers.evaluate import pool_runs, t_interval, wilson_interval
+
+    ci = binomtest(7, 20).proportion_ci(method="wilson")
+    assert wilson_interval(7, 20) == pytest.approx((ci.low, ci.high))
+    lo, hi = wilson_interval(100, 100)
+    assert hi == 1.0 and lo == pytest.approx(100 / (100 + 1.959964 ** 2), rel=1e-6)  # closed form at p = 1
+    v = np.array([1.0, 2.0, 4.0, 7.0])
+    h = t.ppf(0.975, 3) * v.std(ddof=1) / 2
+    assert t_interval(v) == pytest.approx((v.mean() - h, v.mean() + h))
+    assert np.isnan(t_interval([1.0])).all()
+    runs = [{"success_rate": s, "mean_time_in_envelope_s": 1.0, "mean_cost": c, "mean_effort": 0.1,
+             "terminated_rate": 0.0, "mean_final_deviation": 0.1, "episodes": 10, "episode_s": 1.5}
+            for s, c in ((1.0, 2.0), (0.9, 3.0), (0.95, 4.0))]
+    p = pool_runs(runs)
+    assert p["runs"] == 3 and p["success_rate"] == pytest.approx(0.95) and p["success_rate_ci95"][1] <= 1.0
+    assert p["mean_cost_ci95"] == pytest.approx(t_interval([2.0, 3.0, 4.0]))
+
+
+def test_evaluate_controller_reports_intervals():
+    from controllers.policies import ZeroPolicy
+
+    r = evaluate_controller(ZeroPolicy(2), flapenv.HAWKMOTH_ID, 8, seed=0, max_episode_steps=40)
+    lo, hi = r["success_rate_ci95"]
+    assert 0.0 <= lo <= r["success_rate"] <= hi <= 1.0
+    lo, hi = r["mean_cost_ci95"]
+    assert lo <= r["mean_cost"] <= hi and lo < hi
 
 
 def test_evaluator_scores_the_terminal_step_of_a_crashing_member():
@@ -169,10 +269,10 @@ def test_evaluator_scores_the_terminal_step_of_a_crashing_member():
     envelope), not the fresh episode's near-zero one."""
     import gymnasium as gym
 
-    from controllers.evaluate import evaluate_policy
+    from controllers.evaluate import evaluate_controller
     from controllers.policies import ZeroPolicy
 
-    out = evaluate_policy(ZeroPolicy(2), flapenv.HAWKMOTH_ID, n_episodes=4, seed=0, record=4,
+    out = evaluate_controller(ZeroPolicy(2), flapenv.HAWKMOTH_ID, n_episodes=4, seed=0, record=4,
                           env_kwargs={"perturbation": 3.0, "perturbation_direction": "unstable"})
     assert out["terminated_rate"] == 1.0
     bound = gym.make(flapenv.HAWKMOTH_ID).unwrapped.core.env_bound

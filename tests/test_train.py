@@ -8,12 +8,13 @@ import json
 import os
 import pickle
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import train
-from controllers.ppo import load_pair, policy_digest, sha256, vecnormalize_path
+from controllers.rl import load_pair, policy_digest, sha256, vecnormalize_path
 
 TINY = ["--n-envs", "4", "--eval-episodes", "2", "--no-progress"]  # one rollout = 4 x 128 = 512 steps
 # 512-sample rollouts against the config's 1024 batch: SB3 warns, harmlessly, for these tiny runs
@@ -29,7 +30,7 @@ def strict_load(path):
 
 
 def fake_evaluate(success_rate=0.0):
-    """A constant stand-in for controllers.evaluate.evaluate_policy (ties on purpose, and fast)."""
+    """A constant stand-in for controllers.evaluate.evaluate_controller (ties on purpose, and fast)."""
     calls = []
 
     def ev(policy, env_id, n_episodes=100, seed=0, **kw):
@@ -169,7 +170,7 @@ def test_resume_into_same_directory_keeps_best_history_and_evaluation_schedule(b
     old_policy = strict_load(run / "summary.json")["policy_sha256"]
     best_bytes = (run / "best_model.zip").read_bytes()
     ev = fake_evaluate(success_rate=old["best"]["success_rate"])  # every new evaluation ties with the best
-    monkeypatch.setattr("controllers.evaluate.evaluate_policy", ev)
+    monkeypatch.setattr("controllers.evaluate.evaluate_controller", ev)
     assert train.main(["--resume", str(run), "--timesteps", "1024", "--eval-freq", "256", "--checkpoint-freq", "0"] + TINY) == 0
     summ = strict_load(run / "summary.json")
     # before: best_model.zip replaced on the tie, history dropped, evaluations at 516 (256, 512 due) back to back
@@ -184,7 +185,7 @@ def test_resume_into_same_directory_keeps_best_history_and_evaluation_schedule(b
 
 
 def test_resume_from_checkpoint_continues_the_statistics(base_run, tmp_path, monkeypatch):
-    monkeypatch.setattr("controllers.evaluate.evaluate_policy", fake_evaluate())
+    monkeypatch.setattr("controllers.evaluate.evaluate_controller", fake_evaluate())
     ck = base_run / "checkpoints" / "ppo_256_steps.zip"
     saved = pickle.loads(vecnormalize_path(ck).read_bytes())
     src_model, _, _ = load_pair(ck)
@@ -198,3 +199,151 @@ def test_resume_from_checkpoint_continues_the_statistics(base_run, tmp_path, mon
     # before: statistics restarted (count ≈ the new steps only)
     assert after.obs_rms.count >= saved.obs_rms.count + 512
     assert summ["timesteps"] == 768 and (base_run / "checkpoints" / "ppo_256_steps.zip").exists()
+
+
+# --- issue 11: SAC/TD3, run directories that never collide, progress, TensorBoard ----------------
+def tiny_off_policy(algo):
+    """The tuned config, shrunk so that a few hundred steps include real gradient updates."""
+    from dataclasses import replace
+
+    from controllers.rl import CONFIGS
+
+    return replace(CONFIGS[algo]["flapenv/HawkmothHover-v0"], n_envs=2, learning_starts=64, buffer_size=2048,
+                   batch_size=32, net_arch=(16, 16), gradient_steps=1)
+
+
+@pytest.fixture(scope="module")
+def sac_run(tmp_path_factory):
+    """A real SAC run of 512 steps (updates from step 64), evaluations and checkpoints at 256, 512."""
+    from controllers.rl import CONFIGS
+
+    out = tmp_path_factory.mktemp("sac") / "run"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(CONFIGS["sac"], "flapenv/HawkmothHover-v0", tiny_off_policy("sac"))
+        rc = train.main(["--algo", "sac", "--timesteps", "512", "--eval-freq", "256", "--checkpoint-freq", "256",
+                         "--out", str(out), "--eval-episodes", "2", "--no-progress"])
+    assert rc == 0
+    return out
+
+
+def test_sac_run_files_are_paired_with_its_replay_buffer(sac_run):
+    from controllers.rl import detect_algo, replay_buffer_path
+
+    summary = strict_load(sac_run / "summary.json")
+    assert summary["algo"] == "sac" and summary["config"]["algo"] == "sac" and summary["complete"]
+    assert summary["checkpoints"] == [256, 512] and summary["n_envs"] == 2
+    for zip_name in ("model.zip", "best_model.zip", "checkpoints/sac_256_steps.zip", "checkpoints/sac_512_steps.zip"):
+        mp = sac_run / zip_name
+        assert pickle.loads(vecnormalize_path(mp).read_bytes()).model_sha256 == sha256(mp.read_bytes()), zip_name
+        assert detect_algo(mp) == "sac"
+    rb = pickle.loads((sac_run / "replay_buffer.pkl").read_bytes())
+    assert rb.model_sha256 == sha256((sac_run / "model.zip").read_bytes())
+    assert rb.pos * rb.n_envs == 512  # every transition of the run
+    assert not replay_buffer_path(sac_run / "checkpoints" / "sac_256_steps.zip").exists()  # model.zip only
+    for name, digest in summary["files"].items():
+        assert sha256((sac_run / name).read_bytes()) == digest, name
+    assert "replay_buffer.pkl" in summary["files"]
+    model, vn, info = load_pair(sac_run, replay_buffer=True)
+    assert type(model).__name__ == "SAC" and info["replay_buffer"] and model.replay_buffer.pos == 256
+    assert policy_digest(model) == summary["policy_sha256"] and vn.norm_reward is False  # off-policy: raw rewards
+
+
+def test_sac_resume_continues_the_replay_buffer_and_refuses_a_foreign_one(sac_run, tmp_path, monkeypatch):
+    from controllers.rl import CONFIGS
+
+    monkeypatch.setitem(CONFIGS["sac"], "flapenv/HawkmothHover-v0", tiny_off_policy("sac"))
+    monkeypatch.setattr("controllers.evaluate.evaluate_controller", fake_evaluate())
+    run = copy_run(sac_run, tmp_path / "sac")
+    assert train.main(["--resume", str(run), "--timesteps", "768", "--eval-freq", "0", "--checkpoint-freq", "0",
+                       "--no-progress"]) == 0
+    summ = strict_load(run / "summary.json")
+    assert summ["resumed_from"]["replay_buffer"].endswith("replay_buffer.pkl") and summ["timesteps"] == 768
+    rb = pickle.loads((run / "replay_buffer.pkl").read_bytes())
+    assert rb.pos * rb.n_envs == 768  # the 512 transitions of before, then 256 new ones
+    # a checkpoint has no replay buffer: resumed with an empty one, refilled before updating
+    out = tmp_path / "from_ckpt"
+    assert train.main(["--resume", str(sac_run / "checkpoints" / "sac_256_steps.zip"), "--out", str(out),
+                       "--timesteps", "512", "--eval-freq", "0", "--checkpoint-freq", "0", "--no-progress"]) == 0
+    assert strict_load(out / "summary.json")["resumed_from"]["replay_buffer"] is None
+    # a replay buffer of another model is refused
+    shutil.copy(out / "replay_buffer.pkl", run / "replay_buffer.pkl")
+    assert train.main(["--resume", str(run), "--timesteps", "1024", "--no-progress"]) == 2
+    with pytest.raises(SystemExit):  # --algo must agree with the resumed model
+        train.parse_args(["--resume", str(run), "--algo", "td3"])
+
+
+@pytest.mark.parametrize("algo", ["td3"])
+def test_td3_trains_saves_and_evaluates(algo, tmp_path, monkeypatch):
+    from controllers.rl import CONFIGS, SB3Policy
+
+    monkeypatch.setitem(CONFIGS[algo], "flapenv/HawkmothHover-v0", tiny_off_policy(algo))
+    out = tmp_path / algo
+    assert train.main(["--algo", algo, "--timesteps", "256", "--eval-freq", "0", "--checkpoint-freq", "0",
+                       "--out", str(out), "--eval-episodes", "2", "--no-progress"]) == 0
+    pol = SB3Policy.from_run(out, env_id="flapenv/HawkmothHover-v0")
+    assert pol.name == "TD3" and strict_load(out / "summary.json")["final"]["episodes"] == 2
+
+
+def test_default_run_directories_never_collide_and_latest_follows(tmp_path, monkeypatch):
+    from controllers.evaluate import default_agents
+    from controllers.rl import RUN_NAME_RE, read_pointer, resolve_model_path
+
+    monkeypatch.chdir(tmp_path)  # runs/ is relative to the working directory
+    monkeypatch.setattr("controllers.evaluate.evaluate_controller", fake_evaluate())
+    base = ["--timesteps", "512", "--eval-freq", "0", "--checkpoint-freq", "0"] + TINY
+    assert train.main(base) == 0 and train.main(base) == 0  # same env, algo, seed, (likely) same second
+    runs = sorted(p for p in (tmp_path / "runs").iterdir() if p.name != "hawkmoth__ppo")
+    assert len(runs) == 2 and all(RUN_NAME_RE.fullmatch(p.name)["algo"] == "ppo" for p in runs)
+    assert all(p.name.startswith("hawkmoth__ppo__s0__") for p in runs)
+    latest = tmp_path / "runs" / "hawkmoth__ppo" / "latest"
+    newest = runs[-1]  # the later timestamp, or the same one with "-2" appended
+    assert read_pointer(latest) == newest.resolve()
+    assert resolve_model_path(latest) == newest.resolve() / "model.zip"
+    assert resolve_model_path(latest.parent).resolve() == newest.resolve() / "model.zip"  # runs/<env>__<algo>
+    args = train.parse_args(["--resume", str(latest)])
+    assert args.out.resolve() == newest.resolve() and args.same_dir and args.pointer == latest
+    (label, pol), = default_agents("hawkmoth", Path("runs"))  # the evaluator's PPO row finds it
+    assert label == "PPO" and Path(pol.source).resolve() == newest.resolve() / "model.zip"
+    # --out writes exactly there and moves no pointer
+    assert train.main(base + ["--out", "elsewhere"]) == 0
+    assert (tmp_path / "elsewhere" / "model.zip").exists() and read_pointer(latest) == newest.resolve()
+
+
+def test_latest_pointer_falls_back_to_a_text_file(tmp_path, monkeypatch):
+    from controllers.rl import point_latest, read_pointer, resolve_model_path
+
+    run = tmp_path / "runs" / "hawkmoth__sac__s3__20250101-000000"
+    run.mkdir(parents=True)
+    (run / "model.zip").write_bytes(b"")
+
+    def no_symlinks(*a, **k):
+        raise OSError("symlinks not supported here")
+    monkeypatch.setattr("os.symlink", no_symlinks)
+    ptr = tmp_path / "runs" / "hawkmoth__sac" / "latest"
+    point_latest(ptr, run)
+    assert not ptr.is_symlink() and ptr.read_text().strip() == "../hawkmoth__sac__s3__20250101-000000"
+    assert read_pointer(ptr) == run.resolve() and resolve_model_path(ptr) == run.resolve() / "model.zip"
+
+
+def test_progress_lines_and_tensorboard_metrics(tmp_path, capsys):
+    import re
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tb = tmp_path / "tb"
+    out = tmp_path / "run"
+    assert train.main(["--timesteps", "1024", "--eval-freq", "512", "--checkpoint-freq", "0", "--out", str(out),
+                       "--n-envs", "4", "--eval-episodes", "2", "--progress-every", "0.001",
+                       "--tensorboard", str(tb)]) == 0
+    text = capsys.readouterr().out  # captured: stdout is not a terminal, so progress comes as lines
+    lines = re.findall(r"^\[([\d,]+)/1,024 steps \d+%\] [\d,]+ steps/s, elapsed \d+:\d\d:\d\d, (.*)$", text, re.M)
+    assert len(lines) >= 2 and lines[0][1] == "no evaluation yet"
+    assert re.fullmatch(r"success \d+% at 512 steps", lines[-1][1])  # the periodic evaluation's result
+    events = list(tb.rglob("events.out.tfevents.*"))
+    assert events, "no TensorBoard events file"
+    acc = EventAccumulator(str(events[0].parent)).Reload()
+    tags = set(acc.Tags()["scalars"])
+    assert {"eval/success_rate", "eval/time_in_envelope_s", "eval/mean_cost", "eval/mean_effort"} <= tags
+    # SB3's own, beside ours; rollout/success_rate: SB3 picked up the env's info["is_success"]
+    assert {"rollout/ep_rew_mean", "rollout/success_rate"} <= tags
+    assert [e.step for e in acc.Scalars("eval/success_rate")] == [512, 1024]

@@ -1,7 +1,7 @@
 """Fault injection for train.py (issue 10): real subprocesses, SIGINT mid-run and during the final
 evaluation, a second run on a directory a live run holds, and resuming the interrupted run.
 Nothing may be lost or mixed: checked by the SHA-256 of the saved files and of the policy
-parameters (``controllers.ppo.policy_digest``).
+parameters (``controllers.rl.policy_digest``).
 """
 
 import json
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from controllers.ppo import load_pair, policy_digest, sha256, vecnormalize_path
+from controllers.rl import load_pair, policy_digest, sha256, vecnormalize_path
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--n-envs", "4", "--eval-episodes", "2", "--no-progress"]  # one rollout = 512 steps
@@ -103,16 +103,23 @@ def test_sigint_mid_run_saves_model_statistics_and_summary(interrupted_run):
     assert f"resume with: python train.py --resume {out}" in a.out
     summ, model = check_run_dir(out)
     assert summ["interrupted"] and summ["interrupted_during"] == "training" and summ["final"] is None
-    assert model.num_timesteps > 512 and summ["checkpoints"] == [512]
-    ck, _, _ = load_pair(out / "checkpoints" / "ppo_512_steps.zip")
-    assert policy_digest(model) != policy_digest(ck)  # the PPO update after the checkpoint was kept
+    # one checkpoint per 512-step rollout, each saved just before its rollout's PPO update (the
+    # run goes on while the second run starts: how many rollouts it completes depends on timing)
+    ckpts = summ["checkpoints"]
+    assert ckpts == list(range(512, 512 * len(ckpts) + 1, 512)) and model.num_timesteps >= ckpts[-1]
+    last = max(c for c in ckpts if c < model.num_timesteps) if model.num_timesteps > 512 else None
+    if last is not None:  # (None: the signal came while the first checkpoint was being saved)
+        ck, _, _ = load_pair(out / "checkpoints" / f"ppo_{last}_steps.zip")
+        assert policy_digest(model) != policy_digest(ck)  # the PPO update after the checkpoint was kept
 
 
 def test_sigint_in_final_evaluation_of_resumed_run_leaves_a_consistent_directory(interrupted_run):
     out, a, rc_a, b, rc_b = interrupted_run
     before, _ = check_run_dir(out)
     start = before["timesteps"]
-    r = Run("--resume", out, "--timesteps", start + 1, "--eval-freq", 0, "--checkpoint-freq", 0, *TINY)
+    # 1000 evaluation episodes (seconds, not the milliseconds of 2): the signal surely lands inside
+    r = Run("--resume", out, "--timesteps", start + 1, "--eval-freq", 0, "--checkpoint-freq", 0, *TINY,
+            "--eval-episodes", 1000)
     r.wait_for("final evaluation over")
     r.proc.send_signal(signal.SIGINT)
     assert r.finish() == 130 and "Traceback" not in r.err, r.err
@@ -125,3 +132,27 @@ def test_sigint_in_final_evaluation_of_resumed_run_leaves_a_consistent_directory
     assert summ["history"][: len(before["history"])] == before["history"]
     assert summ["env_id"] == "flapenv/HawkmothHover-v0" and summ["seed"] == 3  # env and seed of the resumed run
     assert "evaluate the saved policy" in r.out
+
+
+def test_sigint_mid_sac_run_saves_its_replay_buffer_and_resume_continues_it(tmp_path):
+    """SAC (off-policy): the interrupted run keeps its replay buffer, tagged with the model, and
+    the resumed run appends to it (tiny budget: still in the random-action warm-up)."""
+    out = tmp_path / "sac"
+    a = Run("--algo", "sac", "--timesteps", 10**6, "--eval-freq", 0, "--checkpoint-freq", 256, "--out", out,
+            "--n-envs", 2, "--eval-episodes", 2, "--no-progress")
+    a.wait_for("[256] checkpoint")
+    a.proc.send_signal(signal.SIGINT)
+    assert a.finish() == 130 and "Traceback" not in a.err, a.err
+    summ, model = check_run_dir(out)
+    assert type(model).__name__ == "SAC" and summ["algo"] == "sac" and summ["interrupted_during"] == "training"
+    rb = pickle.loads((out / "replay_buffer.pkl").read_bytes())
+    assert rb.model_sha256 == sha256((out / "model.zip").read_bytes()) == summ["files"]["model.zip"]
+    n = summ["timesteps"]
+    assert rb.pos * 2 == n - 2  # every transition but the last step's (training stopped before storing it)
+    r = Run("--resume", out, "--timesteps", n + 64, "--eval-freq", 0, "--checkpoint-freq", 0, "--eval-episodes", 2,
+            "--no-progress")
+    assert r.finish() == 0, r.err
+    summ2, _ = check_run_dir(out)
+    assert summ2["resumed_from"]["replay_buffer"] == str(out / "replay_buffer.pkl") and summ2["n_envs"] == 2
+    rb2 = pickle.loads((out / "replay_buffer.pkl").read_bytes())
+    assert rb2.pos * 2 == n - 2 + 64
