@@ -66,14 +66,13 @@ def _agent(spec, env_id):
         Q, R = lqr_weights(env.task)
         des = floquet_lqr(interval_maps(env.task, env.core.cfg.decisions_per_wingbeat), Q, R)
         return LinearPolicy.from_design(des, env.task), "Floquet-LQR"
-    from controllers import evaluate
+    from controllers.evaluate import load_agent
 
-    loader = getattr(evaluate, "load_agent", None)
-    if loader is not None:
-        return loader(spec, env_id), Path(spec).name
-    from controllers.ppo import SB3Policy
-
-    return SB3Policy.from_run(spec, env_id), Path(spec).name
+    found = load_agent(spec, [env_id])
+    if not found:
+        raise SystemExit(f"--agent {spec}: not an agent for {env_id}")
+    _, label, policy = found[0]
+    return policy, label
 
 
 def main(argv=None):
