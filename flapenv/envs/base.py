@@ -15,7 +15,26 @@ from .core import SUCCESS_RADIUS, EnvConfig, FlierCore, FlierTask, parse_perturb
 from .disturbances import DiscreteGust, Turbulence
 from .realism import parse_realism
 
-__all__ = ["FlierEnv", "FlierVectorEnv", "make_config"]
+__all__ = ["FlierEnv", "FlierVectorEnv", "make_config", "INFO_DOC"]
+
+#: The "Info" and "Invalid input" sections of both environments' manuals.
+INFO_DOC = """
+    ## Info
+    ``phase`` (in [0, 1)), ``wingbeat``, ``deviation`` (δx, physical units),
+    ``floquet_coordinates`` (shape (n, 2): real and imaginary parts of ``c`` with
+    ``δx = P(t) c``, ``P`` the periodic Floquet basis, so that for the linearised flow ``cᵢ``
+    grows as ``μᵢ`` per wingbeat; no complex numbers in info), and after a step
+    ``integration_ok``, ``reward_tracking`` and ``reward_effort`` (the reward's two terms) and
+    ``is_success`` (not terminated and √(Σ wᵢ (δxᵢ/sᵢ)²) ≤ 0.5: what an episode ending now
+    would count as), ``constraint_margin`` (one margin per state, ``1 − |δxᵢ|/envelopeᵢ``, then
+    per action, ``1 − |aⱼ|``; negative = violated), ``constraint_violation``, and with actuator
+    realism on ``applied_action``.
+
+    ## Invalid input
+    Non-finite actions are refused with a ``ValueError`` before anything is integrated (the
+    state is unchanged); unknown reset options, out-of-range randomisation and malformed
+    disturbances raise ``ValueError``/``TypeError`` naming the argument.
+"""
 
 
 def make_config(task: FlierTask, *, decisions_per_wingbeat, perturbation,

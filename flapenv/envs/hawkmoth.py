@@ -9,7 +9,7 @@ import numpy as np
 
 from ..models import hawkmoth as hm
 from ..trim import TrimCycle
-from .base import FlierEnv, FlierVectorEnv, make_config
+from .base import INFO_DOC, FlierEnv, FlierVectorEnv, make_config
 from .core import FlierTask, Randomizable, resolve_trim
 
 __all__ = ["HawkmothTask", "HawkmothHoverEnv", "HawkmothHoverVectorEnv"]
@@ -136,22 +136,7 @@ _COMMON_DOC = """
     the last finite one). *Truncated* after ``max_episode_steps`` (registered: 160 decisions = 40 wingbeats at the default 4 per wingbeat; pass
     ``max_episode_steps`` to ``gym.make`` to change it).
 
-    ## Info
-    ``phase`` (in [0, 1)), ``wingbeat``, ``deviation`` (δx, physical units),
-    ``floquet_coordinates`` (shape (6, 2): real and imaginary parts of ``c`` with
-    ``δx = P(t) c``, ``P`` the periodic Floquet basis, so that for the linearised flow ``cᵢ``
-    grows as ``μᵢ`` per wingbeat; no complex numbers in info), and after a step
-    ``integration_ok``, ``reward_tracking`` and ``reward_effort`` (the reward's two terms) and
-    ``is_success`` (not terminated and √(Σ wᵢ (δxᵢ/sᵢ)²) ≤ 0.5: what an episode ending now
-    would count as), ``constraint_margin`` (one margin per state, ``1 − |δxᵢ|/envelopeᵢ``, then
-    per action, ``1 − |aⱼ|``; negative = violated), ``constraint_violation``, and with actuator
-    realism on ``applied_action``.
-
-    ## Invalid input
-    Non-finite actions are refused with a ``ValueError`` before anything is integrated (the
-    state is unchanged); unknown reset options, out-of-range randomisation and malformed
-    disturbances raise ``ValueError``/``TypeError`` naming the argument.
-
+{info}
     ## Arguments
     ``decisions_per_wingbeat=4`` (must divide 120), ``perturbation=0.5``,
     ``perturbation_direction="random"`` (or ``"unstable"``, ``"stable"``, an array),
@@ -173,7 +158,7 @@ _COMMON_DOC = """
 
     ## Version history
     * v0: initial version.
-"""
+""".replace("{info}\n", INFO_DOC.lstrip("\n"))
 
 
 def _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, perturbation,
