@@ -196,30 +196,22 @@ def lqr_weights(task):
     return Q, R
 
 
-#: Averaged-LQR settings per env: (input updates per wingbeat, R multiplier). The averaged model
-#: holds only for inputs that vary slowly against the wingbeat and for low gain: the hawkmoth's
-#: averaged B is dominated by the U2 (phase-like) column, whose averaged effect needs the input
-#: held over at least half a wingbeat; at the env's 4 updates per beat, or at R × 1, the design
-#: destabilises the real flier (see the gain sweep). The bird works at the env's settings.
-AVERAGED_LQR_SETTINGS = {"hawkmoth": (2, 1000.0), "bird": (2, 1.0)}
-
-
 def classical_designs(alias, task, D, r_scale=None, multipliers=True):
     """Averaged LQR and Floquet-LQR for one env, with predicted and (``multipliers``) measured
     closed-loop multipliers: ``out["designs"][name] = (design, measured μ or None, residual)``.
 
-    ``r_scale`` multiplies the averaged design's R (default: :data:`AVERAGED_LQR_SETTINGS`).
+    The averaged LQR is designed from the averaged model only, in discrete time on its
+    zero-order-held linearisation (:func:`controllers.averaged.averaged_design`; hold and R from
+    :data:`controllers.averaged.AVERAGED_DLQR_SETTINGS`, ``r_scale`` overrides the R multiplier).
     """
-    from .averaged import bird_averaged, hawkmoth_averaged
-    from .linear import averaged_lqr, closed_loop_monodromy, floquet_lqr, interval_maps
+    from .averaged import averaged_design, bird_averaged, hawkmoth_averaged
+    from .linear import closed_loop_monodromy, floquet_lqr, interval_maps
 
     Q, R = lqr_weights(task)
-    D_avg, r_default = AVERAGED_LQR_SETTINGS[alias]
-    r_scale = r_default if r_scale is None else r_scale
     am = hawkmoth_averaged(task) if alias == "hawkmoth" else bird_averaged(task)
     maps = interval_maps(task, D)
     out = {"averaged_model": am, "maps": maps, "designs": {}}
-    for des in (averaged_lqr(am.A, am.B, Q, R * r_scale, D_avg, task.trim.period), floquet_lqr(maps, Q, R)):
+    for des in (averaged_design(task, r_scale=r_scale, model=am), floquet_lqr(maps, Q, R)):
         mu, resid = None, None
         if multipliers:
             mu, _, resid = closed_loop_monodromy(task, des.K, saturate=False)
@@ -231,7 +223,7 @@ def classical_designs(alias, task, D, r_scale=None, multipliers=True):
 # agents: saved SB3 runs of any algorithm, or a factory of predict()-objects
 # ---------------------------------------------------------------------------------------------
 #: the rows ``--controllers`` picks from
-CONTROLLERS = ("open_loop", "averaged_lqr", "floquet_lqr", "agents")
+CONTROLLERS = ("open_loop", "averaged_lqr", "floquet_lqr", "averaged_lqi", "floquet_lqi", "mpc", "agents")
 _FACTORY_RE = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*")
 
 
@@ -398,7 +390,7 @@ def main(argv=None):
                 for label, pol in found:
                     agents[ALIASES[alias]].setdefault(label, []).append(pol)
 
-    classical = [c for c in ("open_loop", "averaged_lqr", "floquet_lqr") if c in ctrl]
+    classical = [c for c in CONTROLLERS[:-1] if c in ctrl]
     total = sum((len(classical) + sum(len(v) for v in agents[e].values())) * len(args.scenarios) for e in env_ids)
     bar = tqdm(total=total, unit="eval", disable=True if args.no_progress else None)
     results, multipliers, lines = {}, {}, []
@@ -410,7 +402,8 @@ def main(argv=None):
         if "open_loop" in ctrl:
             rows["open_loop"] = ("open loop", [ZeroPolicy(task.n_action)])
         mult = None
-        if {"averaged_lqr", "floquet_lqr"} & ctrl or not args.no_multipliers:
+        cd = None
+        if {"averaged_lqr", "floquet_lqr", "averaged_lqi", "floquet_lqi", "mpc"} & ctrl or not args.no_multipliers:
             bar.set_description(f"{alias}: designs")
             cd = classical_designs(alias, task, D, multipliers=not args.no_multipliers)
             for name, (des, mu, resid) in cd["designs"].items():
@@ -420,6 +413,17 @@ def main(argv=None):
             if not args.no_multipliers:
                 mult = _multipliers(alias, task, cd)
                 multipliers[env_id] = mult
+        for kind in ("averaged", "floquet"):
+            if f"{kind}_lqi" in ctrl:
+                from .lqi import lqi_design
+                from .policies import LQIPolicy
+
+                des = lqi_design(task, kind, maps=cd["maps"], model=cd["averaged_model"])
+                rows[f"{kind}_lqi"] = (f"{kind} LQI", [LQIPolicy.from_design(des, task)])
+        if "mpc" in ctrl:
+            from .policies import MPCPolicy
+
+            rows["mpc"] = ("MPC", [MPCPolicy.from_task(task, maps=cd["maps"])])
         for label, pols in agents[env_id].items():
             rows[label.replace(" ", "_")] = (label, pols)
         res_env = {}
@@ -468,7 +472,7 @@ def main(argv=None):
             m = mult[name]
             print(f"| {env_id} | {name} | {m['predicted_spectral_radius']:.4f} | {m['measured_spectral_radius']:.4f} |")
         for s in mult["averaged_LQR_gain_sweep"]:
-            print(f"| {env_id} | averaged LQR, R × {s['R_scale']:g} | {s['predicted_spectral_radius']:.4f} | "
+            print(f"| {env_id} | averaged LQR, hold T/{s['hold']}, R × {s['R_scale']:g} | {s['predicted_spectral_radius']:.4f} | "
                   f"{s['measured_spectral_radius']:.4f} |")
     if args.json:
         clean = {e: {c: {k: v for k, v in d.items() if not k.startswith("_")} for c, d in r.items()} for e, r in results.items()}
@@ -483,8 +487,6 @@ def main(argv=None):
 def _multipliers(alias, task, cd):
     """Open-loop, designed and measured closed-loop multipliers, and the averaged-LQR gain sweep
     (where averaging mispredicts: higher gain, smaller R)."""
-    from .linear import averaged_lqr, closed_loop_monodromy
-
     am = cd["averaged_model"]
     T = task.trim.period
     mult = {"open_loop": {"floquet": task.trim.multipliers, "floquet_exponents": task.trim.exponents,
@@ -494,15 +496,12 @@ def _multipliers(alias, task, cd):
         mult[name] = {"predicted": des.predicted_multipliers, "measured": mu,
                       "predicted_spectral_radius": float(np.max(np.abs(des.predicted_multipliers))),
                       "measured_spectral_radius": float(np.max(np.abs(mu))), "fixed_point_residual": resid}
-    sweep = []
-    Q, R = lqr_weights(task)
-    D_avg = AVERAGED_LQR_SETTINGS[alias][0]
-    for r_scale in (1e4, 1e3, 1e2, 1e1, 1.0, 1e-1):
-        des = averaged_lqr(am.A, am.B, Q, R * r_scale, D_avg, T)
-        mu, _, _ = closed_loop_monodromy(task, des.K, saturate=False)
-        sweep.append({"R_scale": r_scale, "predicted_spectral_radius": float(np.max(np.abs(des.predicted_multipliers))),
-                      "measured_spectral_radius": float(np.max(np.abs(mu))),
-                      "predicted": des.predicted_multipliers, "measured": mu})
+    from .averaged import averaged_gain_sweep
+
+    sweep = [{"R_scale": r["R_scale"], "hold": r["hold"], "predicted_spectral_radius": r["predicted"],
+              "measured_spectral_radius": r["measured"], "predicted": r["predicted_multipliers"],
+              "measured": r["measured_multipliers"]}
+             for r in averaged_gain_sweep(task, model=am, holds=None)]
     mult["averaged_LQR_gain_sweep"] = sweep
     return mult
 
@@ -563,9 +562,13 @@ def _figures(out, alias, task, mult, res_env):
         return
     sw = mult["averaged_LQR_gain_sweep"]
     fig, a = plt.subplots(figsize=(5, 3.5))
-    rs = [s["R_scale"] for s in sw]
-    a.semilogx(rs, [s["predicted_spectral_radius"] for s in sw], "o-", label="predicted exp(λ(A−BK)T)")
-    a.semilogx(rs, [s["measured_spectral_radius"] for s in sw], "s-", label="measured (full model)")
+    for hold in sorted({s["hold"] for s in sw}):
+        ss = [s for s in sw if s["hold"] == hold]
+        rs = [s["R_scale"] for s in ss]
+        ln, = a.semilogx(rs, [s["predicted_spectral_radius"] for s in ss], "o--", label=f"predicted, hold T/{hold}")
+        a.semilogx(rs, [s["measured_spectral_radius"] for s in ss], "s-", color=ln.get_color(),
+                   label=f"measured (full model), hold T/{hold}")
+    a.set_yscale("log")
     a.axhline(1, color="k", lw=0.8)
     a.invert_xaxis()
     a.set_xlabel("R scale (→ higher gain)")
