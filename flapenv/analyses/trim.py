@@ -15,7 +15,6 @@ the hash over the full parameter record and the grid).
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import os

@@ -99,7 +99,7 @@ def check_action(task: FlierTask, action, shape) -> np.ndarray:
 
 
 def _spaces(core: FlierCore):
-    n_s, n_a = core.task.n_state, core.task.n_action
+    n_a = core.task.n_action
     hi = np.concatenate([core.obs_bound, np.ones(2 + n_a)]).astype(np.float32)
     obs = spaces.Box(-hi, hi, dtype=np.float32)
     act = spaces.Box(-1.0, 1.0, shape=(n_a,), dtype=np.float32)

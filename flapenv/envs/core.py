@@ -17,7 +17,7 @@ from typing import Optional
 import numpy as np
 from scipy.special import ndtri
 
-from ..models.protocol import Flier, Mods
+from ..models.protocol import Flier
 from ..trim import TrimCycle
 from . import _kernels
 from .disturbances import DiscreteGust, Turbulence
