@@ -73,6 +73,10 @@ def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=No
     Returns a dict with ``success_rate``, ``mean_time_in_envelope_s``, ``mean_cost`` (mean over
     episodes of the summed quadratic deviation cost ``Σ_k Σ_i w_i (δx_i/s_i)²`` per decision),
     ``mean_effort`` (mean of ``a²`` over decisions and action components), ``terminated_rate``,
+    ``violation_rate`` (share of decisions at which a constraint — the envelope of a state or
+    the bound of an action — was violated, ``info["constraint_violation"]``), the worst
+    constraint margin per episode (``mean_worst_margin``, ``min_worst_margin``; negative =
+    violated),
     95 % intervals ``success_rate_ci95`` (Wilson), ``mean_cost_ci95`` and
     ``mean_time_in_envelope_ci95`` (t), and, when ``record > 0``, the first ``record`` deviation
     trajectories. ``mean_final_deviation`` is NaN when every episode terminated (``null`` in the
@@ -101,6 +105,8 @@ def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=No
     cost = np.zeros(n_episodes)
     effort = np.zeros(n_episodes)
     count = np.zeros(n_episodes)
+    violations = np.zeros(n_episodes)
+    worst = np.full(n_episodes, np.inf)
     traj = []
     final_dev = np.zeros((n_episodes, core.task.n_state))
     for k in range(steps):
@@ -111,6 +117,9 @@ def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=No
         if "final_info" in info:  # same-step autoreset: a finished member's info is the new episode's
             done = info["_final_info"]
             dev = np.where(done[:, None], info["final_info"]["deviation"], dev)
+        margin = info["constraint_margin"]  # stepped keys belong to the step just taken
+        worst = np.where(alive, np.minimum(worst, margin.min(axis=-1)), worst)
+        violations += np.where(alive, info["constraint_violation"], 0.0)
         q = np.sum(core.weights * (dev / core.scale) ** 2, axis=-1)
         a = np.clip(act, -1, 1)
         cost += np.where(alive, q, 0.0)
@@ -133,6 +142,11 @@ def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=No
         "mean_cost": float(np.mean(cost)),
         "mean_cost_ci95": t_interval(cost),
         "mean_effort": float(np.sum(effort) / max(np.sum(count), 1)),
+        # constraints (envelope per state, action bounds per input): share of decisions with a
+        # violated one, and the worst margin of each episode (mean and minimum over episodes)
+        "violation_rate": float(np.sum(violations) / max(np.sum(count), 1)),
+        "mean_worst_margin": float(np.mean(worst)),
+        "min_worst_margin": float(np.min(worst)),
         "mean_final_deviation": float(np.mean(dist[alive])) if alive.any() else float("nan"),
         "episodes": int(n_episodes),
         "episode_s": float(steps * core.dt),
@@ -453,11 +467,15 @@ def main(argv=None):
             _figures(args.figures, alias, task, mult, res_env)
     bar.close()
 
-    print("| env | controller | scenario | success [95 % CI] | time in envelope [s] | mean cost [95 % CI] | mean effort |")
-    print("|---|---|---|---|---|---|---|")
+    print("| env | controller | scenario | success [95 % CI] | time in envelope [s] | mean cost [95 % CI] | mean effort "
+          "| violation rate | worst margin (mean / min) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    nan = float("nan")
     for env_id, name, sc, r in lines:
         print(f"| {env_id} | {name} | {sc} | {_pct(r)} | {r['mean_time_in_envelope_s']:.2f} / {r['episode_s']:.2f} | "
-              f"{_num(r, 'mean_cost', 'mean_cost_ci95', '.3g')} | {r['mean_effort']:.4f} |")
+              f"{_num(r, 'mean_cost', 'mean_cost_ci95', '.3g')} | {r['mean_effort']:.4f} | "
+              f"{r.get('violation_rate', nan):.3f} | {r.get('mean_worst_margin', nan):.2f} / "
+              f"{r.get('min_worst_margin', nan):.2f} |")
     if any(" runs)" in ln[1] for ln in lines):
         print("(n runs: mean over the training runs, 95 % t interval over the runs)")
     if multipliers:

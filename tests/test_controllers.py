@@ -280,3 +280,14 @@ def test_evaluator_scores_the_terminal_step_of_a_crashing_member():
     for i in range(traj.shape[1]):
         last = traj[np.flatnonzero(np.all(np.isfinite(traj[:, i]), axis=1))[-1], i]
         assert np.any(np.abs(last) > bound), last
+
+
+def test_evaluator_reports_constraint_violations_and_margins():
+    from controllers.evaluate import evaluate_controller
+
+    crash = evaluate_controller(ZeroPolicy(2), flapenv.HAWKMOTH_ID, n_episodes=4, seed=0,
+                                env_kwargs={"perturbation": 3.0, "perturbation_direction": "unstable"})
+    assert crash["violation_rate"] > 0 and crash["min_worst_margin"] < 0  # every episode leaves the envelope
+    calm = evaluate_controller(ZeroPolicy(2), flapenv.HAWKMOTH_ID, n_episodes=4, seed=0, max_episode_steps=4,
+                               env_kwargs={"perturbation": 0.0})
+    assert calm["violation_rate"] == 0 and 0.9 < calm["min_worst_margin"] <= 1.0
