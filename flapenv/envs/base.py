@@ -15,7 +15,19 @@ from .core import SUCCESS_RADIUS, EnvConfig, FlierCore, FlierTask, parse_perturb
 from .disturbances import DiscreteGust, Turbulence
 from .realism import parse_realism
 
-__all__ = ["FlierEnv", "FlierVectorEnv", "make_config", "INFO_DOC"]
+__all__ = ["FlierEnv", "FlierVectorEnv", "make_config", "INFO_DOC", "COMMON_ARGS_DOC"]
+
+#: The arguments both environments share, for their manuals (``{slow}``: the default slow motion).
+COMMON_ARGS_DOC = """``realism=None`` (sensor noise and delay,
+    actuator noise, delay and first-order lag, and continuing through envelope violations at a
+    cost: a dict of :data:`flapenv.envs.realism.REALISM_KEYS`, documented in
+    :mod:`flapenv.envs.realism`; all off by default, seeded), ``render_mode`` (``"human"``,
+    ``"rgb_array"``, ``"rgb_array_list"``), ``render_width=600``, ``render_height=400``,
+    ``render_frames_per_decision=1`` (frames inside each decision with
+    ``render_mode="rgb_array_list"``), ``render_slow_motion`` (``metadata["render_fps"]`` =
+    frames per decision / (decision interval × slow motion); default {slow}). Parameters other
+    than the defaults get their own trim cycle, solved once and cached (``~/.cache/flapenv``;
+    ``$FLAPENV_CACHE_DIR``)."""
 
 #: The "Info" and "Invalid input" sections of both environments' manuals.
 INFO_DOC = """

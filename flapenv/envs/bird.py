@@ -9,7 +9,7 @@ import numpy as np
 
 from ..models.bird import BirdFlier, BirdParams
 from ..trim import TrimCycle
-from .base import INFO_DOC, FlierEnv, FlierVectorEnv, make_config
+from .base import COMMON_ARGS_DOC, INFO_DOC, FlierEnv, FlierVectorEnv, make_config
 from .core import FlierTask, Randomizable, resolve_trim
 
 __all__ = ["BirdTask", "BirdFlightEnv", "BirdFlightVectorEnv"]
@@ -148,20 +148,12 @@ _COMMON_DOC = """
     "root_offset": 0.005}``: relative ranges in [0, 0.5] for mass and pitch inertia, metres in
     [0, 0.02] for the shoulder position), ``amplitude_range_deg=3``, ``root_range_m=0.01``,
     ``params`` (:class:`~flapenv.models.bird.BirdParams`), ``trim`` (a
-    :class:`~flapenv.trim.TrimCycle` solved for ``params``), ``realism=None`` (sensor noise and
-    delay, actuator noise, delay and first-order lag, and continuing through envelope violations
-    at a cost: a dict of :data:`flapenv.envs.realism.REALISM_KEYS`, documented in
-    :mod:`flapenv.envs.realism`; all off by default, seeded), ``render_mode`` (``"human"``,
-    ``"rgb_array"``, ``"rgb_array_list"``),
-    ``render_width=600``, ``render_height=400``, ``render_frames_per_decision=1`` (frames
-    inside each decision with ``render_mode="rgb_array_list"``), ``render_slow_motion``
-    (``metadata["render_fps"]`` = frames per decision / (decision interval × slow motion);
-    default ×1, real time). Parameters other than the defaults get their own trim cycle, solved
-    once and cached (``~/.cache/flapenv``; ``$FLAPENV_CACHE_DIR``).
+    :class:`~flapenv.trim.TrimCycle` solved for ``params``), {common_args}
 
     ## Version history
     * v0: initial version.
-""".replace("{info}\n", INFO_DOC.lstrip("\n"))
+""".replace("{info}\n", INFO_DOC.lstrip("\n")).replace(
+    "{common_args}", COMMON_ARGS_DOC.format(slow='×1, real time'))
 
 
 def _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..models import hawkmoth as hm
 from ..trim import TrimCycle
-from .base import INFO_DOC, FlierEnv, FlierVectorEnv, make_config
+from .base import COMMON_ARGS_DOC, INFO_DOC, FlierEnv, FlierVectorEnv, make_config
 from .core import FlierTask, Randomizable, resolve_trim
 
 __all__ = ["HawkmothTask", "HawkmothHoverEnv", "HawkmothHoverVectorEnv"]
@@ -145,20 +145,12 @@ _COMMON_DOC = """
     component used), ``randomize={}`` (``{"mass": 0.1, "inertia": 0.1}``: relative ± ranges of
     body mass and pitch inertia per episode, each in [0, 0.5]), ``action_fraction=0.05``,
     ``params`` (:class:`~flapenv.models.hawkmoth.HawkmothParams`), ``trim`` (a
-    :class:`~flapenv.trim.TrimCycle` solved for ``params``), ``realism=None`` (sensor noise and
-    delay, actuator noise, delay and first-order lag, and continuing through envelope violations
-    at a cost: a dict of :data:`flapenv.envs.realism.REALISM_KEYS`, documented in
-    :mod:`flapenv.envs.realism`; all off by default, seeded), ``render_mode`` (``"human"``,
-    ``"rgb_array"``, ``"rgb_array_list"``),
-    ``render_width=600``, ``render_height=400``, ``render_frames_per_decision=1`` (frames
-    inside each decision with ``render_mode="rgb_array_list"``), ``render_slow_motion``
-    (``metadata["render_fps"]`` = frames per decision / (decision interval × slow motion);
-    default ×10: a 38 ms wingbeat lasts 0.38 s on screen). Parameters other than the defaults get their own trim cycle, solved once
-    and cached (``~/.cache/flapenv``; ``$FLAPENV_CACHE_DIR``).
+    :class:`~flapenv.trim.TrimCycle` solved for ``params``), {common_args}
 
     ## Version history
     * v0: initial version.
-""".replace("{info}\n", INFO_DOC.lstrip("\n"))
+""".replace("{info}\n", INFO_DOC.lstrip("\n")).replace(
+    "{common_args}", COMMON_ARGS_DOC.format(slow='×10: a 38 ms wingbeat lasts 0.38 s on screen'))
 
 
 def _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, perturbation,
