@@ -50,7 +50,7 @@ import numpy as np
 
 import flapenv
 
-__all__ = ["ALGOS", "PPOConfig", "SACConfig", "TD3Config", "CONFIGS", "PPO_CONFIGS", "config_for",
+__all__ = ["ALGOS", "PPOConfig", "SACConfig", "TD3Config", "CONFIGS", "PPO_CONFIGS", "config_for", "with_overrides",
            "make_training_env", "make_model", "make_ppo", "algo_class", "detect_algo", "SB3Policy",
            "vecnormalize_path", "replay_buffer_path", "resolve_model_path", "run_dir_of", "run_metadata",
            "run_name", "RUN_NAME_RE", "latest_pointer", "point_latest", "read_pointer", "save_pair",
@@ -193,6 +193,76 @@ def config_for(algo, env_id):
     if env_id not in CONFIGS[algo]:
         raise ValueError(f"no {algo} configuration for {env_id!r}: one of {sorted(CONFIGS[algo])}")
     return CONFIGS[algo][env_id]
+
+
+def _coerce(name, value, default):
+    """``value`` (a string from the command line, or a parsed JSON/TOML value) as the type of
+    the field's default."""
+    kind = type(default)
+    if isinstance(value, str) and kind is not str:
+        txt = value.strip()
+        if kind is tuple:
+            value = tuple(int(v) for v in txt.strip("()[]").split(",") if v.strip()) if txt else ()
+        elif kind is dict:
+            value = json.loads(txt)
+        elif isinstance(default, str) or name == "ent_coef":  # "auto" or a number
+            try:
+                value = float(txt)
+            except ValueError:
+                value = txt
+        else:
+            value = float(txt)
+    if kind is bool or isinstance(value, bool):
+        raise TypeError(f"{name}: booleans are not configuration values")
+    if kind is int:
+        if not (isinstance(value, (int, np.integer)) or (isinstance(value, float) and value.is_integer())):
+            raise TypeError(f"{name} must be an integer, got {value!r}")
+        return int(value)
+    if kind is float:
+        if not isinstance(value, (int, float, np.integer, np.floating)):
+            raise TypeError(f"{name} must be a number, got {value!r}")
+        return float(value)
+    if kind is tuple:
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, (int, np.integer)) for v in value):
+            raise TypeError(f"{name} must be a list of integers (layer widths), got {value!r}")
+        return tuple(int(v) for v in value)
+    if kind is dict and not isinstance(value, dict):
+        raise TypeError(f"{name} must be a dict, got {value!r}")
+    return value
+
+
+_COUNTS = ("n_envs", "n_steps", "batch_size", "n_epochs", "total_timesteps", "train_freq", "gradient_steps",
+           "policy_delay")
+#: accepted values of the numeric settings (default: >= 0)
+_RANGES = {**{k: ((lambda x: x >= 1), ">= 1") for k in _COUNTS},
+           "gamma": ((lambda x: 0 < x <= 1), "in (0, 1]"), "tau": ((lambda x: 0 < x <= 1), "in (0, 1]"),
+           "gae_lambda": ((lambda x: 0 <= x <= 1), "in [0, 1]"), "learning_rate": ((lambda x: x > 0), "> 0"),
+           "clip_range": ((lambda x: x > 0), "> 0"), "max_grad_norm": ((lambda x: x > 0), "> 0"),
+           "log_std_init": ((lambda x: True), "finite")}
+
+
+def with_overrides(cfg, overrides):
+    """``cfg`` with some fields replaced: ``overrides`` maps field names to values (strings as
+    typed on the command line, ``"64,64"`` for ``net_arch``, JSON for ``env_kwargs``, or
+    already-typed values). The dataclass validates nothing else, so the ranges SB3 needs are
+    checked here. Raises ValueError/TypeError naming the field and what it accepts."""
+    from dataclasses import fields, replace
+
+    names = {f.name for f in fields(cfg)}
+    out = {}
+    for key, value in dict(overrides or {}).items():
+        if key not in names:
+            raise ValueError(f"{key!r} is not a {cfg.algo} setting; one of {sorted(names)}")
+        try:
+            v = _coerce(key, value, getattr(cfg, key))
+        except (ValueError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{key}: cannot read {value!r} ({exc})") from None
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            ok, rng = _RANGES.get(key, (lambda x: x >= 0, ">= 0"))
+            if not (math.isfinite(v) and ok(v)):
+                raise ValueError(f"{key} must be {rng}, got {v}")
+        out[key] = v
+    return replace(cfg, **out)
 
 
 def config_dict(cfg):

@@ -77,3 +77,15 @@ def test_headless_rgb_array_rendering_is_silent():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
     assert out.returncode == 0, out.stderr
     assert out.stdout == "" and out.stderr == "", (out.stdout, out.stderr)
+
+
+def test_ci_runs_exactly_the_readme_quickstart():
+    readme = (ROOT / "README.md").read_text()
+    block = readme.split("## Quickstart", 1)[1].split("```bash", 1)[1].split("```", 1)[0]
+    commands = [c.strip() for c in block.strip().splitlines()]
+    assert len(commands) == 2 and "[train,sweep,dev]" in commands[0]  # the sweep tests need Ray
+    ci = (ROOT / ".ci" / "run").read_text()
+    for c in commands:
+        assert c in ci, c
+    sweep = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["sweep"]
+    assert any(d.startswith("ray[tune]") for d in sweep) and any(d.startswith("optuna") for d in sweep)

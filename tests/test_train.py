@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import train
+from controllers import training as train
 from controllers.rl import load_pair, policy_digest, sha256, vecnormalize_path
 
 TINY = ["--n-envs", "4", "--eval-episodes", "2", "--no-progress"]  # one rollout = 4 x 128 = 512 steps

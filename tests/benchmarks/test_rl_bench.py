@@ -90,7 +90,7 @@ CASES = [(a, e) for e in _pick("RL_BENCH_ENVS", ENVS) for a in _pick("RL_BENCH_A
 def test_train_and_evaluate(algo, alias, tmp_path):
     import json
 
-    import train
+    from controllers import training as train
     from controllers.rl import CONFIGS
 
     cfg = CONFIGS[algo][ENVS[alias]]

@@ -1,0 +1,926 @@
+"""Sweeps on Ray Tune: envs × methods × seeds × scenarios, trained and evaluated as Tune trials,
+aggregated over seeds with interquartile means and stratified-bootstrap confidence intervals.
+
+One trial is one (env, method, seed). A *method* is an RL algorithm of ``train.py`` (``ppo``,
+``sac``, ``td3``: trained by :func:`controllers.training.main` in the Ray worker, in-process,
+then evaluated) or a classical controller of ``controllers.evaluate`` (``open_loop``,
+``averaged_lqr``, ``floquet_lqr``, ``averaged_lqi``, ``floquet_lqi``, ``mpc``: designed, then
+evaluated). Every trial is evaluated on every scenario of the sweep (``nominal``, ``gust``,
+``randomized``, …: :data:`controllers.evaluate.SCENARIOS`) on the same seeded episodes for a
+given seed ``s`` (``eval_seed + 10000·s``), so methods are compared on paired episodes; the seed
+of a classical controller only picks those episodes (its design is deterministic).
+
+Examples::
+
+    python -m controllers.sweep --env hawkmoth --method ppo --seeds 0-4             # 5 PPO seeds
+    python -m controllers.sweep --env hawkmoth bird --method ppo sac averaged_lqr mpc \\
+        --seeds 0-4 --scenarios nominal gust randomized --out sweeps/benchmark
+    python -m controllers.sweep --config sweep.toml                  # the same keys in a file
+    python -m controllers.sweep --resume sweeps/benchmark            # continue an interrupted sweep
+    python -m controllers.sweep --aggregate sweeps/benchmark         # re-aggregate (no Ray needed)
+    python -m controllers.sweep --search --env hawkmoth --method ppo --num-samples 20 --timesteps 300000
+    python -m controllers.sweep --address auto ...                   # on a running Ray cluster
+
+A config file (TOML or JSON) holds the same keys as the options, e.g.::
+
+    env = ["hawkmoth", "bird"]
+    method = ["ppo", "averaged_lqr"]
+    seeds = [0, 1, 2, 3, 4]
+    scenarios = ["nominal", "gust"]
+    timesteps = 300000
+    [set.ppo]                    # train.py --set overrides per algorithm
+    learning_rate = 1e-3
+
+Where things go (``--out``, default ``sweeps/<name>``)::
+
+    sweep.json                     the sweep's settings (read back by --resume)
+    tune/                          Ray Tune's experiment: state, per-trial results, checkpoints
+    runs/<env>__<algo>__s<seed>__<stamp>/   each RL trial's run directory, train.py's layout
+                                   (python -m controllers.evaluate --agent 'runs/hawkmoth__ppo__s*' pools them)
+    attempts.jsonl                 one line per trial start (retries and resumes show up here)
+    trials.json                    the final metrics and learning curve of every trial
+    aggregate.json, aggregate.md   IQM and 95 % stratified-bootstrap interval per env × method × scenario
+    final.png, curves.png          final success and cost with intervals; learning curves (IQM, interval band)
+    best_config.json               --search: the best configuration (as train.py --set arguments)
+
+Ray: by default a local instance on this machine (``ray.init`` with its CPUs, no dashboard);
+``--address`` connects to an existing cluster (``auto``, ``ray://host:10001`` or ``host:6379``),
+started with Ray's own tools — ``ray start --head`` on one machine and ``ray start
+--address=<head>:6379`` on the others, ``ray up cluster.yaml`` on a cloud, KubeRay on
+Kubernetes. On a cluster of several machines ``--out`` must be on storage every node sees (NFS,
+or a cloud bucket mounted at the same path): the run directories and Tune's checkpoints are
+written there. Each trial holds ``--cpus-per-trial`` CPUs (default 1: the envs are compiled
+kernels stepped in one process, the networks small), so a 2-core machine runs two trials at
+once.
+
+Faults: a trial that raises is retried up to ``--max-failures`` times (Tune's
+``FailureConfig``), continuing from its last Tune checkpoint (taken at every periodic
+evaluation); an interrupted sweep (Ctrl-C, a killed driver) resumes with ``--resume DIR``
+(``Tuner.restore``): finished trials are not run again, unfinished ones continue from their last
+checkpoint.
+
+Aggregation: per env × method × scenario, the interquartile mean (IQM: the mean of the middle
+50 % of the seeds' scores, trimmed 25 % each side) with a 95 % percentile interval from the
+stratified bootstrap (runs resampled with replacement within each task), the estimator of
+Agarwal et al., "Deep RL at the edge of the statistical precipice" (NeurIPS 2021) and its
+``rliable`` package; and per env × method over all scenarios of the sweep, each scenario a
+stratum. Computed here with numpy/scipy: ``rliable`` 1.2 does not import with pandas 3
+(its pinned ``arch`` < 8 fails at import) and with ``arch`` ≥ 8 its bootstrap call is rejected.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["SweepSpec", "RL_METHODS", "CLASSICAL_METHODS", "SEARCH_SPACES", "run_sweep", "run_trial",
+           "iqm", "stratified_bootstrap_ci", "aggregate", "main"]
+
+RL_METHODS = ("ppo", "sac", "td3")
+CLASSICAL_METHODS = ("open_loop", "averaged_lqr", "floquet_lqr", "averaged_lqi", "floquet_lqi", "mpc")
+#: the per-scenario metrics reported to Tune and aggregated (controllers.evaluate.evaluate_controller)
+METRICS = ("success_rate", "mean_cost", "mean_time_in_envelope_s", "mean_effort", "violation_rate")
+#: the seeded episodes of seed s: eval_seed + EPISODE_SEED_STRIDE · s (paired across methods)
+EPISODE_SEED_STRIDE = 10_000
+#: search objective: the success rate, ties broken by the mean cost (100 units of cost weigh
+#: as much as 10 % success; the tuned PPO's cost is ≈ 2, an untrained policy's ≈ 30-300)
+COST_WEIGHT = 1e-3
+
+
+def _objective(success_rate, mean_cost):
+    if mean_cost is None or not math.isfinite(mean_cost):
+        return float(success_rate) - 1.0
+    return float(success_rate) - COST_WEIGHT * float(mean_cost)
+
+
+# ---------------------------------------------------------------------------------------------
+# the sweep's settings
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SweepSpec:
+    """What a sweep runs (validated; the grid is envs × methods × seeds).
+
+    Attributes
+    ----------
+    envs : env aliases (``hawkmoth``, ``bird``) or registered flapenv ids.
+    methods : RL algorithms and/or classical controllers (see the module doc).
+    seeds : training seeds (RL) and episode-set seeds (all methods), each in [0, 2**31 - 1].
+    scenarios : evaluation scenarios, keys of :data:`controllers.evaluate.SCENARIOS`.
+    timesteps : RL training steps (None: each algorithm's tuned budget).
+    eval_episodes : episodes per scenario in a trial's final evaluation.
+    eval_seed : base seed of the evaluation episodes.
+    eval_freq : RL: periodic evaluation, Tune report and checkpoint every this many steps
+        (None: the tuned configuration's).
+    periodic_episodes : episodes of each periodic evaluation (the learning curves).
+    overrides : ``{algo: {setting: value}}``, ``train.py --set`` per algorithm.
+    """
+
+    envs: tuple = ("hawkmoth",)
+    methods: tuple = ("ppo",)
+    seeds: tuple = (0, 1, 2, 3, 4)
+    scenarios: tuple = ("nominal",)
+    timesteps: int | None = None
+    eval_episodes: int = 100
+    eval_seed: int = 20_000
+    eval_freq: int | None = None
+    periodic_episodes: int = 50
+    overrides: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        import flapenv  # noqa: F401,I001  (registers the ids)
+        import gymnasium as gym
+
+        from .evaluate import ALIASES, SCENARIOS
+
+        for name in ("envs", "methods", "seeds", "scenarios"):
+            v = getattr(self, name)
+            if isinstance(v, (str, int)) or not hasattr(v, "__iter__"):
+                raise TypeError(f"{name} must be a list, got {v!r}")
+            v = tuple(v)
+            if not v:
+                raise ValueError(f"{name} must not be empty")
+            if len(set(v)) != len(v):
+                raise ValueError(f"{name} has duplicates: {list(v)}")
+            object.__setattr__(self, name, v)
+        envs = []
+        for e in self.envs:
+            env_id = ALIASES.get(e, e)
+            if env_id not in gym.registry or not str(env_id).startswith("flapenv/"):
+                raise ValueError(f"envs: unknown env {e!r}; one of {sorted(ALIASES)} or a registered flapenv id")
+            envs.append(env_id)
+        object.__setattr__(self, "envs", tuple(envs))
+        bad = [m for m in self.methods if m not in RL_METHODS + CLASSICAL_METHODS]
+        if bad:
+            raise ValueError(f"methods: unknown {bad}; one of {list(RL_METHODS + CLASSICAL_METHODS)}")
+        for s in self.seeds:
+            if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or not 0 <= s <= 2**31 - 1:
+                raise ValueError(f"seeds must be integers in [0, 2**31 - 1], got {s!r}")
+        object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
+        bad = [s for s in self.scenarios if s not in SCENARIOS]
+        if bad:
+            raise ValueError(f"scenarios: unknown {bad}; one of {list(SCENARIOS)}")
+        for name, lo in (("timesteps", 1), ("eval_freq", 1), ("eval_episodes", 1), ("periodic_episodes", 1),
+                         ("eval_seed", 0)):
+            v = getattr(self, name)
+            if v is None and name in ("timesteps", "eval_freq"):
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+        if not isinstance(self.overrides, dict):
+            raise TypeError(f"overrides must be a dict {{algo: {{setting: value}}}}, got {self.overrides!r}")
+        self._check_overrides()
+        classical = [m for m in self.methods if m in CLASSICAL_METHODS]
+        unsupported = [e for e in self.envs if classical and e not in ALIASES.values()]
+        if unsupported:
+            raise ValueError(f"classical controllers ({', '.join(classical)}) are designed for {sorted(ALIASES)} only, "
+                             f"not {unsupported}")
+
+    def _check_overrides(self):
+        from .rl import CONFIGS, with_overrides
+
+        for algo, sets in self.overrides.items():
+            if algo not in RL_METHODS:
+                raise ValueError(f"overrides: {algo!r} is not an RL method; one of {list(RL_METHODS)}")
+            if not isinstance(sets, dict):
+                raise TypeError(f"overrides[{algo!r}] must be a dict of settings, got {sets!r}")
+            for env_id in self.envs:
+                if env_id in CONFIGS[algo]:
+                    with_overrides(CONFIGS[algo][env_id], sets)  # raises naming the setting
+
+    def trials(self):
+        """The grid, one dict per trial (the order Tune's grid search runs them in)."""
+        return [dict(env=e, method=m, seed=s) for s in self.seeds for m in self.methods for e in self.envs]
+
+    def to_json(self):
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+
+def parse_seeds(items):
+    """``["0-4"]`` / ``["0", "3", "7"]`` / ``["0-2", "10"]`` -> a tuple of seeds."""
+    out = []
+    for it in items:
+        for part in str(it).split(","):
+            part = part.strip()
+            if not part:
+                continue
+            a, dash, b = part.partition("-")
+            try:
+                lo, hi = int(a), int(b if dash else a)
+            except ValueError:
+                raise ValueError(f"seeds: {part!r} is not an integer or a range like 0-4") from None
+            if hi < lo:
+                raise ValueError(f"seeds: empty range {part!r}")
+            out.extend(range(lo, hi + 1))
+    return tuple(out)
+
+
+# ---------------------------------------------------------------------------------------------
+# the trial (runs in a Ray worker)
+# ---------------------------------------------------------------------------------------------
+def _alias(env_id):
+    from .evaluate import ALIASES
+
+    return next((k for k, v in ALIASES.items() if v == env_id), env_id.split("/")[-1])
+
+
+def trial_key(config):
+    return f"{_alias(config['env'])}__{config['method']}__s{config['seed']}"
+
+
+def _scenario_kwargs(scenario, env_id):
+    from .evaluate import SCENARIOS
+
+    return SCENARIOS[scenario].get(_alias(env_id), {})
+
+
+def _evaluate_scenarios(policy, config):
+    from .evaluate import evaluate_controller
+
+    env_id, out = config["env"], {}
+    seed = config["eval_seed"] + EPISODE_SEED_STRIDE * config["seed"]
+    for sc in config["scenarios"]:
+        r = evaluate_controller(policy, env_id, config["eval_episodes"], seed=seed,
+                                env_kwargs=_scenario_kwargs(sc, env_id))
+        out.update({f"{sc}/{k}": r[k] for k in METRICS})
+        lo, hi = r["success_rate_ci95"]
+        out[f"{sc}/success_rate_ci95_lo"], out[f"{sc}/success_rate_ci95_hi"] = lo, hi
+    return out
+
+
+_DESIGNS = {}  # (env_id, method) -> policy: a reused Ray actor designs each controller once
+
+
+def build_controller(method, env_id):
+    """The policy of a classical controller on ``env_id`` (as ``controllers.evaluate`` builds it)."""
+    import gymnasium as gym
+
+    from .evaluate import classical_designs
+    from .policies import LinearPolicy, LQIPolicy, MPCPolicy, ZeroPolicy
+
+    if (env_id, method) in _DESIGNS:
+        return _DESIGNS[env_id, method]
+    env = gym.make(env_id).unwrapped
+    task, D = env.task, env.core.cfg.decisions_per_wingbeat
+    env.close()
+    if method == "open_loop":
+        pol = ZeroPolicy(task.n_action)
+    else:
+        cd = classical_designs(_alias(env_id), task, D, multipliers=False)
+        if method in ("averaged_lqr", "floquet_lqr"):
+            name = {"averaged_lqr": "averaged LQR", "floquet_lqr": "Floquet LQR"}[method]
+            pol = LinearPolicy.from_design(cd["designs"][name][0], task)
+        elif method in ("averaged_lqi", "floquet_lqi"):
+            from .lqi import lqi_design
+
+            des = lqi_design(task, method.split("_")[0], maps=cd["maps"], model=cd["averaged_model"])
+            pol = LQIPolicy.from_design(des, task)
+        else:
+            pol = MPCPolicy.from_task(task, maps=cd["maps"])
+    _DESIGNS[env_id, method] = pol
+    return pol
+
+
+def _log_attempt(config, **extra):
+    """One line per trial start in ``<out>/attempts.jsonl`` (retries and resumes are visible)."""
+    line = json.dumps({"trial": trial_key(config), "time": time.time(), "pid": os.getpid(), **extra}) + "\n"
+    with open(Path(config["out"]) / "attempts.jsonl", "a") as fh:  # O_APPEND: lines never interleave
+        fh.write(line)
+
+
+def run_trial(config):
+    """The Tune trainable: one (env, method, seed) of a sweep, reporting to Tune as it goes."""
+    if config["method"] in RL_METHODS:
+        return _rl_trial(config)
+    from ray import tune
+
+    _log_attempt(config)
+    t0 = time.perf_counter()
+    policy = build_controller(config["method"], config["env"])
+    res = _evaluate_scenarios(policy, config)
+    first = config["scenarios"][0]
+    tune.report({"phase": "final", "timesteps": 0, "success_rate": res[f"{first}/success_rate"],
+                 "mean_cost": res[f"{first}/mean_cost"],
+                 "objective": _objective(res[f"{first}/success_rate"], res[f"{first}/mean_cost"]),
+                 "trial_seconds": time.perf_counter() - t0, **res})
+
+
+def _copy_into(src: Path, dst: Path):
+    import shutil
+
+    for p in src.rglob("*"):
+        if p.is_file():
+            q = dst / p.relative_to(src)
+            q.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(p, q)
+
+
+def _rl_trial(config):
+    import shutil
+    import tempfile
+
+    from ray import tune
+
+    from . import training
+    from .rl import SB3Policy, vecnormalize_path
+
+    algo, env_id, seed = config["method"], config["env"], config["seed"]
+    name = f"{_alias(env_id)}__{algo}__s{seed}__{config['stamp']}"
+    if config.get("search"):  # many configurations of one seed: one directory each
+        name += f"__{tune.get_context().get_trial_id()}"
+    run_dir = Path(config["out"]) / "runs" / name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    argv = ["--algo", algo, "--env", env_id, "--seed", str(seed), "--out", str(run_dir), "--no-progress",
+            "--eval-episodes", str(config["periodic_episodes"]), "--threads", "1"]
+    for k, v in (config["overrides"].get(algo) or {}).items():
+        argv += ["--set", f"{k}={json.dumps(v) if isinstance(v, (dict, list)) else v}"]
+    if config["timesteps"]:
+        argv += ["--timesteps", str(config["timesteps"])]
+    if config["eval_freq"]:
+        # a Tune checkpoint at every periodic evaluation: a retry loses at most one interval
+        argv += ["--eval-freq", str(config["eval_freq"]), "--checkpoint-freq", str(config["eval_freq"])]
+    else:
+        from .rl import config_for, with_overrides
+
+        cfg = with_overrides(config_for(algo, env_id), config["overrides"].get(algo) or {})
+        argv += ["--checkpoint-freq", str(cfg.eval_freq)]
+
+    trained = False
+    ck = tune.get_checkpoint()
+    if ck is not None:  # a retry or a resumed sweep: continue from the last checkpoint
+        with ck.as_directory() as d:
+            d = Path(d)
+            meta = json.loads((d / "trial.json").read_text())
+            _copy_into(d, run_dir)
+        trained = meta["model"] == "model.zip"
+        if not trained:
+            argv += ["--resume", str(run_dir / meta["model"])]
+        _log_attempt(config, resumed_from=meta["model"])
+    else:
+        if training.existing_run_files(run_dir):  # an attempt that failed before its first checkpoint
+            argv += ["--overwrite"]
+        _log_attempt(config)
+
+    fault = config.get("fault") or {}
+    last = {}  # the last periodic evaluation's metrics, carried into every report
+
+    def report_checkpoint(metrics, model_path):
+        with tempfile.TemporaryDirectory() as tmp:
+            tmp = Path(tmp)
+            rel = model_path.relative_to(run_dir)
+            for f in (rel, vecnormalize_path(rel), Path("progress.json"), Path("summary.json")):
+                if (run_dir / f).exists():
+                    (tmp / f).parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copy2(run_dir / f, tmp / f)
+            (tmp / "trial.json").write_text(json.dumps({"model": str(rel)}))
+            tune.report(metrics, checkpoint=tune.Checkpoint.from_directory(str(tmp)))
+
+    def on_event(event, data):
+        if event != "progress":
+            return
+        ev = data["evaluation"]
+        if ev is not None:
+            last.update(success_rate=ev["success_rate"], mean_cost=ev["mean_cost"],
+                        mean_time_in_envelope_s=ev["mean_time_in_envelope_s"],
+                        objective=_objective(ev["success_rate"], ev["mean_cost"]))
+        if data["checkpoint"] is None or not last:
+            return
+        report_checkpoint({"phase": "train", "timesteps": data["timesteps"], **last}, data["checkpoint"])
+        if fault.get("after_timesteps") and data["timesteps"] >= fault["after_timesteps"]:
+            marker = run_dir / ".fault-injected"
+            if not marker.exists():  # once: the retry goes through
+                marker.write_text("")
+                raise RuntimeError(f"injected fault in {trial_key(config)} at {data['timesteps']} steps")
+
+    t0 = time.perf_counter()
+    if not trained:
+        rc = training.main(argv, on_event=on_event, handle_signals=False)
+        if rc != 0:
+            raise RuntimeError(f"train.py {' '.join(argv)} exited with {rc}")
+        summary = json.loads((run_dir / "summary.json").read_text())
+        fin = summary["final"]
+        # the trained pair as a checkpoint: a retry from here only evaluates
+        report_checkpoint({"phase": "trained", "timesteps": summary["timesteps"], "success_rate": fin["success_rate"],
+                           "mean_cost": fin["mean_cost"], "mean_time_in_envelope_s": fin["mean_time_in_envelope_s"],
+                           "objective": _objective(fin["success_rate"], fin["mean_cost"])}, run_dir / "model.zip")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    res = _evaluate_scenarios(SB3Policy.from_run(run_dir), config)
+    first = config["scenarios"][0]
+    tune.report({"phase": "final", "timesteps": summary["timesteps"], "success_rate": res[f"{first}/success_rate"],
+                 "mean_cost": res[f"{first}/mean_cost"],
+                 "mean_time_in_envelope_s": res[f"{first}/mean_time_in_envelope_s"],
+                 "objective": _objective(res[f"{first}/success_rate"], res[f"{first}/mean_cost"]),
+                 "train_seconds": summary.get("train_seconds"), "trial_seconds": time.perf_counter() - t0,
+                 "run_dir": str(run_dir),
+                 "curve": json.dumps([[h["timesteps"], h["success_rate"], h["mean_cost"]]
+                                      for h in summary["history"] if h.get("tag") == "periodic"]), **res})
+
+
+# ---------------------------------------------------------------------------------------------
+# search spaces (--search): Optuna proposes, ASHA stops the weak early
+# ---------------------------------------------------------------------------------------------
+def _ppo_space(tune):
+    return {"learning_rate": tune.loguniform(1e-4, 3e-3), "n_steps": tune.choice([64, 128, 256]),
+            "batch_size": tune.choice([256, 512, 1024]), "n_epochs": tune.choice([5, 10, 20]),
+            "gamma": tune.choice([0.95, 0.98, 0.99]), "gae_lambda": tune.uniform(0.9, 1.0),
+            "clip_range": tune.uniform(0.1, 0.3), "log_std_init": tune.uniform(-2.5, -0.5)}
+
+
+def _off_policy_space(tune):
+    return {"learning_rate": tune.loguniform(1e-4, 3e-3), "batch_size": tune.choice([128, 256, 512]),
+            "gamma": tune.choice([0.95, 0.98, 0.99]), "tau": tune.loguniform(1e-3, 2e-2),
+            "gradient_steps": tune.choice([1, 2, 4])}
+
+
+#: the hyper-parameters --search explores per algorithm (names of the train.py configurations)
+SEARCH_SPACES = {"ppo": _ppo_space, "sac": _off_policy_space, "td3": _off_policy_space}
+
+
+# ---------------------------------------------------------------------------------------------
+# the driver
+# ---------------------------------------------------------------------------------------------
+class SweepResult(dict):
+    """What :func:`run_sweep` returns (a dict with attribute access, like scipy's
+    ``OptimizeResult``): ``success`` (every trial finished), ``message``, ``out``, ``trials``
+    (the per-trial records), ``aggregate`` (the aggregated rows), ``errors`` (trial key ->
+    error), ``interrupted``, ``wall_seconds``, ``best`` (--search: the best configuration)."""
+
+    __getattr__ = dict.get
+
+    def __repr__(self):
+        return f"SweepResult(success={self.success}, message={self.message!r}, trials={len(self.trials or [])})"
+
+
+def _progress_callback(total):
+    from ray.tune import Callback
+
+    class Progress(Callback):
+        """One line per finished or failed trial (Tune's own tables are off: verbose=0). Counts
+        from the trials' states, so that a restored sweep counts the trials it finished before."""
+
+        def setup(self, **info):
+            self.t0 = time.perf_counter()
+
+        def on_trial_complete(self, iteration, trials, trial, **info):
+            done = sum(t.status == "TERMINATED" for t in trials if t is not trial) + 1
+            r = trial.last_result or {}
+            sc = next((k.split("/")[0] for k in r if k.endswith("/success_rate")), None)
+            what = f"success {r[sc + '/success_rate']:.0%}" if sc else "no result"
+            if not sc and r.get("objective") is not None:
+                what = f"stopped early at {r.get('timesteps', 0):,} steps (objective {r['objective']:.3f})"
+            print(f"[{done}/{total} trials, {time.perf_counter() - getattr(self, 't0', time.perf_counter()):.0f} s] "
+                  f"{_trial_name(trial) if trial.config.get('search') else trial_key(trial.config)}: {what}"
+                  + (f" ({sc})" if sc else ""), flush=True)
+
+        def on_trial_error(self, iteration, trials, trial, **info):
+            print(f"[trial failed] {trial_key(trial.config)}: {trial.error_file or ''}", flush=True)
+
+        def on_trial_recover(self, iteration, trials, trial, **info):
+            print(f"[trial failed, retrying from its last checkpoint] {trial_key(trial.config)}", flush=True)
+
+    return Progress()
+
+
+def _ray_init(address=None, num_cpus=None, verbose=False):
+    import ray
+
+    if ray.is_initialized():
+        return
+    # the workers' own output (train.py's lines) only with --verbose: one line per finished trial
+    # says enough, and a failing trial's traceback is in its error file (printed when it fails)
+    kw = dict(include_dashboard=False, configure_logging=True, logging_level="WARNING", log_to_driver=verbose)
+    if address:
+        ray.init(address=address, **kw)
+    else:
+        ray.init(num_cpus=num_cpus or os.cpu_count(), **kw)
+
+
+def run_sweep(spec: SweepSpec | None = None, out=None, *, resume=False, address=None, num_cpus=None,
+              cpus_per_trial=1.0, max_failures=2, max_concurrent=None, search=False, num_samples=8,
+              search_seed=0, fault=None, verbose=False, reps=10_000):
+    """Run (or, ``resume=True``, continue) the sweep ``spec`` with its files in ``out``; then
+    aggregate. Returns a :class:`SweepResult`; a sweep with failed or unfinished trials returns
+    ``success=False`` and says which (it does not raise), and aggregates what finished."""
+    from ray import tune
+
+    out = Path(out).resolve()
+    spec_file = out / "sweep.json"
+    if resume:
+        if not spec_file.is_file():
+            raise FileNotFoundError(f"--resume {out}: no sweep.json there (not a sweep directory)")
+        saved = json.loads(spec_file.read_text())
+        spec = SweepSpec(**{k: v for k, v in saved["spec"].items()})
+        stamp, search, num_samples = saved["stamp"], saved.get("search", False), saved.get("num_samples", num_samples)
+        fault = None  # a fault injected once is not injected again
+    else:
+        if spec is None:
+            raise ValueError("spec is required for a new sweep")
+        if (out / "tune").exists() or spec_file.exists():
+            raise FileExistsError(f"{out} already holds a sweep: continue it with --resume {out}, or choose another --out")
+        out.mkdir(parents=True, exist_ok=True)
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        from .rl import write_atomic
+
+        write_atomic(spec_file, json.dumps({"spec": spec.to_json(), "stamp": stamp, "search": search,
+                                            "num_samples": num_samples}, indent=1).encode())
+    if search and (len(spec.methods) != 1 or spec.methods[0] not in RL_METHODS or len(spec.envs) != 1):
+        raise ValueError("--search tunes one RL algorithm on one env: give one --method (ppo, sac, td3) and one --env")
+    const = dict(out=str(out), stamp=stamp, scenarios=list(spec.scenarios), timesteps=spec.timesteps,
+                 eval_episodes=spec.eval_episodes, eval_seed=spec.eval_seed, eval_freq=spec.eval_freq,
+                 periodic_episodes=spec.periodic_episodes, overrides=spec.overrides, fault=fault)
+    _ray_init(address, num_cpus, verbose)
+    trainable = tune.with_resources(run_trial, {"cpu": float(cpus_per_trial)})
+    path = out / "tune"
+    t0 = time.perf_counter()
+    if search:
+        from ray.tune.schedulers import ASHAScheduler
+        from ray.tune.search.optuna import OptunaSearch
+
+        algo, env_id = spec.methods[0], spec.envs[0]
+        from .rl import config_for
+
+        cfg = config_for(algo, env_id)
+        budget = spec.timesteps or cfg.total_timesteps
+        freq = spec.eval_freq or cfg.eval_freq
+        space = {k: v for k, v in SEARCH_SPACES[algo](tune).items()}
+        const.update(timesteps=budget, eval_freq=freq)
+        param_space = dict(const, env=env_id, method=algo, seed=spec.seeds[0], search=True,
+                           overrides={**spec.overrides, algo: {**spec.overrides.get(algo, {}), **space}})
+        # Optuna sees the nested "overrides/<algo>/<key>" leaves; ASHA compares at each report
+        tune_config = tune.TuneConfig(
+            metric="objective", mode="max", num_samples=num_samples,
+            search_alg=OptunaSearch(seed=search_seed), max_concurrent_trials=max_concurrent,
+            # ASHA ends a trial that reaches max_t: one step past the budget lets the survivors
+            # through to their final evaluation
+            scheduler=ASHAScheduler(time_attr="timesteps", max_t=budget + 1, grace_period=freq, reduction_factor=3),
+            reuse_actors=False, trial_name_creator=_trial_name, trial_dirname_creator=_trial_name)
+        total = num_samples
+    else:
+        param_space = dict(const, env=tune.grid_search(list(spec.envs)), method=tune.grid_search(list(spec.methods)),
+                           seed=tune.grid_search(list(spec.seeds)))
+        tune_config = tune.TuneConfig(max_concurrent_trials=max_concurrent, reuse_actors=True,
+                                      trial_name_creator=_trial_name, trial_dirname_creator=_trial_name)
+        total = len(spec.trials())
+    run_config = tune.RunConfig(
+        name="tune", storage_path=str(out), verbose=1 if verbose else 0,
+        failure_config=tune.FailureConfig(max_failures=max_failures),
+        # every checkpoint kept (a model pair is ~0.2 MB): num_to_keep would force an experiment
+        # snapshot per checkpoint
+        checkpoint_config=tune.CheckpointConfig(),
+        callbacks=[_progress_callback(total)])
+    if resume and tune.Tuner.can_restore(str(path)):
+        tuner = tune.Tuner.restore(str(path), trainable, resume_unfinished=True, resume_errored=True,
+                                   param_space=param_space)
+    else:
+        tuner = tune.Tuner(trainable, param_space=param_space, tune_config=tune_config, run_config=run_config)
+    import ray
+
+    print(f"sweep: {total} trials on Ray ({ray.cluster_resources().get('CPU', 0):g} CPUs, {cpus_per_trial:g} per trial); "
+          f"files in {out}", flush=True)
+    grid = tuner.fit()
+    wall = time.perf_counter() - t0
+    # interrupted (Ctrl-C, a lost driver) = some trial not yet created, pending, paused or running
+    statuses = [t.status for t in tune.ExperimentAnalysis(str(path)).trials]
+    ended = len(statuses) == total and all(st in ("TERMINATED", "ERROR") for st in statuses)
+    return _finish(out, spec, grid, wall, search=search, reps=reps, ended=ended)
+
+
+def _trial_name(trial):
+    return f"{trial_key(trial.config)}_{trial.trial_id}"
+
+
+def _curve(metrics, df):
+    """The learning curve of one trial, ``[[timesteps, success, cost], ...]``: from the run's own
+    evaluation history (the final report carries it; it survives retries and resumes, which
+    Tune's per-attempt result log does not), else from the Tune reports of a stopped trial."""
+    if metrics.get("curve"):
+        return json.loads(metrics["curve"])
+    if df is None or "phase" not in df or "timesteps" not in df:
+        return []
+    d = df[df["phase"] == "train"]
+    return [[int(t), float(s), float(c)] for t, s, c in zip(d["timesteps"], d["success_rate"], d["mean_cost"])]
+
+
+def _finish(out, spec, grid, wall, *, search=False, reps=10_000, ended=True):
+    from .rl import strict_json, write_atomic
+
+    records, errors, unfinished = [], {}, []
+    for r in grid:
+        cfg = r.config or {}
+        key = trial_key(cfg) if cfg.get("method") else "?"
+        m = r.metrics or {}
+        if r.error is not None:
+            errors[key] = f"{type(r.error).__name__}: {r.error}"
+            continue
+        if m.get("phase") != "final" and not (search and ended and m.get("objective") is not None):
+            unfinished.append(key)
+            continue
+        rec = {"env": cfg["env"], "method": cfg["method"], "seed": cfg["seed"], "trial": key,
+               "timesteps": m.get("timesteps"), "train_seconds": m.get("train_seconds"),
+               "trial_seconds": m.get("trial_seconds"), "run_dir": m.get("run_dir"), "objective": m.get("objective"),
+               "scenarios": {sc: {k: m.get(f"{sc}/{k}") for k in METRICS} for sc in spec.scenarios},
+               "curve": _curve(m, r.metrics_dataframe)}
+        if search:  # ASHA stops the weak ones early: they have no final evaluation
+            rec["config"] = {k: v for k, v in cfg["overrides"].get(cfg["method"], {}).items()}
+            rec["stopped_early"] = m.get("phase") != "final"
+            if rec["stopped_early"]:
+                rec["scenarios"] = {sc: {k: None for k in METRICS} for sc in spec.scenarios}
+        records.append(rec)
+    agg = aggregate([r for r in records if not r.get("stopped_early")], spec.scenarios, reps=reps)
+    write_atomic(out / "trials.json", json.dumps(strict_json({"spec": spec.to_json(), "wall_seconds": wall,
+                                                              "trials": records, "errors": errors,
+                                                              "unfinished": unfinished}), indent=1).encode())
+    write_outputs(out, agg, records)
+    best = None
+    if search and records:
+        full = [r for r in records if not r["stopped_early"]] or records  # compared at the full budget
+        top = max(full, key=lambda r: r["objective"] if r["objective"] is not None else -math.inf)
+        best = {"env": top["env"], "method": top["method"], "objective": top["objective"], "config": top["config"],
+                "train_py": " ".join(f"--set {k}={v}" for k, v in top["config"].items())}
+        write_atomic(out / "best_config.json", json.dumps(strict_json(best), indent=1).encode())
+    expected = len(spec.trials()) if not search else len(records) + len(errors) + len(unfinished)
+    ok = not errors and not unfinished and len(records) == expected and ended
+    msg = (f"{len(records)} of {expected} trials finished in {wall:.0f} s" +
+           (f"; failed: {sorted(errors)}" if errors else "") +
+           (f"; unfinished: {sorted(unfinished)}" if unfinished else "") +
+           (f"; interrupted: continue with --resume {out}" if not ended else ""))
+    return SweepResult(success=ok, message=msg, out=out, trials=records, aggregate=agg, errors=errors,
+                       interrupted=not ended, wall_seconds=wall, best=best)
+
+
+# ---------------------------------------------------------------------------------------------
+# aggregation: IQM and stratified bootstrap (Agarwal et al. 2021), in numpy/scipy
+# ---------------------------------------------------------------------------------------------
+def iqm(scores, axis=None):
+    """Interquartile mean: the mean of the middle 50 % (``scipy.stats.trim_mean`` cutting 25 %
+    each side; rliable's ``aggregate_iqm``), over all runs and tasks by default."""
+    from scipy.stats import trim_mean
+
+    a = np.asarray(scores, float)
+    if axis is None:
+        a, axis = a.reshape(-1), 0
+    return trim_mean(a, 0.25, axis=axis)
+
+
+def stratified_bootstrap_ci(scores, func=iqm, *, reps=10_000, confidence=0.95, seed=0):
+    """Percentile interval of ``func`` (of a ``(runs, tasks)`` score matrix) under the
+    stratified bootstrap: each replicate resamples the runs with replacement *within every
+    task* (a column), so each task keeps its number of runs. Returns ``(lo, hi)``; one run
+    gives the degenerate interval ``(x, x)``."""
+    s = np.asarray(scores, float)
+    if s.ndim == 1:
+        s = s[:, None]
+    if s.ndim != 2 or s.size == 0:
+        raise ValueError(f"scores must be a non-empty (runs, tasks) matrix, got shape {np.shape(scores)}")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    rng = np.random.default_rng(seed)
+    n, t = s.shape
+    idx = rng.integers(0, n, size=(reps, n, t))
+    samples = s[idx, np.arange(t)]  # (reps, runs, tasks)
+    est = np.array([func(x) for x in samples]) if func is not iqm else iqm(samples.reshape(reps, -1), axis=1)
+    a = (1 - confidence) / 2
+    lo, hi = np.quantile(est, [a, 1 - a])
+    return float(lo), float(hi)
+
+
+def aggregate(records, scenarios, metrics=METRICS, *, reps=10_000, seed=0):
+    """Rows per env × method × scenario (and ``scenario="all"``: every scenario a stratum):
+    ``seeds``, and per metric ``{"iqm", "ci95", "mean", "per_seed"}``."""
+    groups = {}
+    for r in records:
+        groups.setdefault((r["env"], r["method"]), []).append(r)
+    rows = []
+    for (env, method), recs in groups.items():
+        recs = sorted(recs, key=lambda r: r["seed"])
+        for sc in list(scenarios) + (["all"] if len(scenarios) > 1 else []):
+            row = {"env": env, "method": method, "scenario": sc, "seeds": [r["seed"] for r in recs]}
+            for m in metrics:
+                cols = list(scenarios) if sc == "all" else [sc]
+                mat = np.array([[np.nan if r["scenarios"][c][m] is None else r["scenarios"][c][m] for c in cols]
+                                for r in recs], float)
+                if np.isnan(mat).any():
+                    row[m] = None
+                    continue
+                lo, hi = stratified_bootstrap_ci(mat, reps=reps, seed=seed)
+                row[m] = {"iqm": float(iqm(mat)), "ci95": [lo, hi], "mean": float(mat.mean()),
+                          "per_seed": mat.mean(axis=1).tolist()}
+            rows.append(row)
+    return rows
+
+
+def _fmt(v, pct=False):
+    if v is None:
+        return "—"
+    f = (lambda x: f"{100 * x:.0f} %") if pct else (lambda x: f"{x:.3g}")
+    lo, hi = v["ci95"]
+    return f"{f(v['iqm'])} [{f(lo)}, {f(hi)}]"
+
+
+def markdown_table(rows):
+    """The aggregated rows as a Markdown table (IQM [95 % stratified-bootstrap CI])."""
+    lines = ["| env | method | scenario | seeds | success, IQM [95 % CI] | cost, IQM [95 % CI] | "
+             "time in envelope [s] | violation rate |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {_alias(r['env'])} | {r['method']} | {r['scenario']} | {len(r['seeds'])} | "
+                     f"{_fmt(r['success_rate'], True)} | {_fmt(r['mean_cost'])} | "
+                     f"{_fmt(r['mean_time_in_envelope_s'])} | {_fmt(r['violation_rate'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(out, rows, records):
+    """``aggregate.json``, ``aggregate.md``, ``final.png`` and ``curves.png`` in ``out``."""
+    from .rl import strict_json, write_atomic
+
+    out = Path(out)
+    write_atomic(out / "aggregate.json", json.dumps(strict_json({"rows": rows}), indent=1).encode())
+    write_atomic(out / "aggregate.md", markdown_table(rows).encode())
+    if rows:
+        _plots(out, rows, records)
+
+
+def _plots(out, rows, records):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    envs = sorted({r["env"] for r in rows})
+    # final success and cost per scenario, IQM with its interval, one group of bars per scenario
+    fig, axes = plt.subplots(2, len(envs), figsize=(5.5 * len(envs), 6.5), squeeze=False)
+    for j, env in enumerate(envs):
+        rs = [r for r in rows if r["env"] == env]
+        methods = list(dict.fromkeys(r["method"] for r in rs))
+        scen = list(dict.fromkeys(r["scenario"] for r in rs))
+        w = 0.8 / max(len(methods), 1)
+        for i, m in enumerate(methods):
+            for k, (metric, ax) in enumerate((("success_rate", axes[0, j]), ("mean_cost", axes[1, j]))):
+                vals = [next((r[metric] for r in rs if r["method"] == m and r["scenario"] == s), None) for s in scen]
+                x = np.arange(len(scen)) + (i - (len(methods) - 1) / 2) * w
+                y = np.array([v["iqm"] if v else np.nan for v in vals])
+                err = np.array([[v["iqm"] - v["ci95"][0], v["ci95"][1] - v["iqm"]] if v else [np.nan, np.nan]
+                                for v in vals]).T
+                ax.bar(x, y, w, yerr=err, capsize=3, label=m if k == 0 else None)
+        for k, ax in enumerate(axes[:, j]):
+            ax.set_xticks(np.arange(len(scen)), scen)
+            ax.set_ylabel(["success (IQM, 95 % CI)", "cost (IQM, 95 % CI)"][k])
+        axes[1, j].set_yscale("log")
+        axes[0, j].set_ylim(0, 1.05)
+        axes[0, j].set_title(_alias(env))
+        axes[0, j].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "final.png", dpi=110)
+    plt.close(fig)
+    # learning curves: IQM over seeds at each evaluation step, bootstrap band
+    curves = {}
+    for r in records:
+        if r["curve"]:
+            curves.setdefault((r["env"], r["method"]), []).append(r["curve"])
+    if not curves:
+        return
+    fig, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 3.6), squeeze=False)
+    for (env, method), cs in sorted(curves.items()):
+        ax = axes[0, envs.index(env)]
+        steps = sorted(set.intersection(*[{c[0] for c in cur} for cur in cs]))
+        if not steps:
+            continue
+        mat = np.array([[next(c[1] for c in cur if c[0] == t) for t in steps] for cur in cs])  # (seeds, steps)
+        mid = iqm(mat, axis=0)
+        band = np.array([stratified_bootstrap_ci(mat[:, [i]], reps=2000) for i in range(len(steps))])
+        ax.plot(steps, mid, "o-", label=f"{method} ({len(cs)} seeds)")
+        ax.fill_between(steps, band[:, 0], band[:, 1], alpha=0.25)
+    for j, env in enumerate(envs):
+        axes[0, j].set(title=_alias(env), xlabel="environment steps", ylabel="success (IQM, 95 % CI)", ylim=(-0.02, 1.05))
+        axes[0, j].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "curves.png", dpi=110)
+    plt.close(fig)
+
+
+def aggregate_dir(out, reps=10_000):
+    """Re-aggregate a sweep directory from its ``trials.json`` (no Ray needed)."""
+    out = Path(out)
+    data = json.loads((out / "trials.json").read_text())
+    rows = aggregate(data["trials"], tuple(data["spec"]["scenarios"]), reps=reps)
+    write_outputs(out, rows, data["trials"])
+    return rows
+
+
+# ---------------------------------------------------------------------------------------------
+# command line
+# ---------------------------------------------------------------------------------------------
+def _load_config(path: Path) -> dict:
+    text = path.read_text()
+    if path.suffix == ".json":
+        return json.loads(text)
+    import tomllib
+
+    return tomllib.loads(text)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m controllers.sweep", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", type=Path, help="TOML or JSON file with the keys below (options override it)")
+    ap.add_argument("--env", nargs="+", help="env aliases or ids (default hawkmoth)")
+    ap.add_argument("--method", nargs="+", help=f"RL algorithms {list(RL_METHODS)} and/or controllers "
+                                                f"{list(CLASSICAL_METHODS)} (default ppo)")
+    ap.add_argument("--seeds", nargs="+", help="seeds: a list and/or ranges, e.g. 0-4 (default 0-4)")
+    ap.add_argument("--scenarios", nargs="+", help="evaluation scenarios (default nominal)")
+    ap.add_argument("--timesteps", type=int, help="RL training steps (default: each algorithm's tuned budget)")
+    ap.add_argument("--eval-episodes", type=int, help="episodes per scenario in the final evaluation (default 100)")
+    ap.add_argument("--eval-seed", type=int, help="base seed of the evaluation episodes (default 20000)")
+    ap.add_argument("--eval-freq", type=int, help="RL: report, evaluate and checkpoint every this many steps")
+    ap.add_argument("--periodic-episodes", type=int, help="episodes per periodic evaluation (default 50)")
+    ap.add_argument("--set", action="append", default=[], metavar="ALGO.KEY=VALUE",
+                    help="train.py --set for one algorithm, e.g. ppo.learning_rate=1e-3 (repeatable)")
+    ap.add_argument("--out", type=Path, help="sweep directory (default sweeps/<name>)")
+    ap.add_argument("--name", help="sweep name (default sweep-<time>)")
+    ap.add_argument("--resume", type=Path, metavar="DIR", help="continue the interrupted sweep in DIR")
+    ap.add_argument("--aggregate", type=Path, metavar="DIR", help="only re-aggregate DIR (no Ray)")
+    ap.add_argument("--address", help="connect to a running Ray cluster (auto, ray://host:10001, host:6379)")
+    ap.add_argument("--num-cpus", type=int, help="local Ray instance: CPUs (default all)")
+    ap.add_argument("--cpus-per-trial", type=float, default=1.0)
+    ap.add_argument("--max-failures", type=int, default=2, help="retries of a failing trial (default 2)")
+    ap.add_argument("--max-concurrent", type=int, help="trials at once (default: as the CPUs allow)")
+    ap.add_argument("--search", action="store_true", help="Optuna search with ASHA instead of the grid")
+    ap.add_argument("--num-samples", type=int, default=8, help="--search: configurations to try")
+    ap.add_argument("--search-seed", type=int, default=0)
+    ap.add_argument("--reps", type=int, default=10_000, help="bootstrap replicates (default 10000)")
+    ap.add_argument("--verbose", action="store_true", help="Tune's own progress tables")
+    ap.add_argument("--inject-fault", type=int, metavar="STEPS", help=argparse.SUPPRESS)  # tests: fail once
+    args = ap.parse_args(argv)
+
+    if args.aggregate is not None:
+        if not (args.aggregate / "trials.json").is_file():
+            ap.error(f"--aggregate {args.aggregate}: no trials.json there")
+        rows = aggregate_dir(args.aggregate, reps=args.reps)
+        print(markdown_table(rows))
+        return 0
+    for name in ("num_samples", "max_failures", "reps"):
+        if getattr(args, name) < (0 if name == "max_failures" else 1):
+            ap.error(f"--{name.replace('_', '-')} must be >= {0 if name == 'max_failures' else 1}")
+    if args.cpus_per_trial <= 0 or not math.isfinite(args.cpus_per_trial):
+        ap.error("--cpus-per-trial must be > 0")
+    if args.resume is not None:
+        spec, out = None, args.resume
+    else:
+        conf = _load_config(args.config) if args.config else {}
+        allowed = {"env", "method", "seeds", "scenarios", "timesteps", "eval_episodes", "eval_seed", "eval_freq",
+                   "periodic_episodes", "set", "name", "out"}
+        unknown = sorted(set(conf) - allowed)
+        if unknown:
+            ap.error(f"--config {args.config}: unknown keys {unknown}; allowed {sorted(allowed)}")
+        overrides = {a: dict(v) for a, v in (conf.get("set") or {}).items()}
+        for item in args.set:
+            key, eq, value = item.partition("=")
+            algo, dot, setting = key.partition(".")
+            if not eq or not dot or not setting:
+                ap.error(f"--set expects ALGO.KEY=VALUE, got {item!r}")
+            overrides.setdefault(algo.strip(), {})[setting.strip()] = value
+        pick = lambda opt, key, default: opt if opt is not None else conf.get(key, default)  # noqa: E731
+        try:
+            seeds = pick(args.seeds, "seeds", ["0-4"])
+            spec = SweepSpec(envs=tuple(pick(args.env, "env", ["hawkmoth"])),
+                             methods=tuple(pick(args.method, "method", ["ppo"])),
+                             seeds=parse_seeds(seeds) if any(isinstance(s, str) for s in seeds) else tuple(seeds),
+                             scenarios=tuple(pick(args.scenarios, "scenarios", ["nominal"])),
+                             timesteps=pick(args.timesteps, "timesteps", None),
+                             eval_episodes=pick(args.eval_episodes, "eval_episodes", 100),
+                             eval_seed=pick(args.eval_seed, "eval_seed", 20_000),
+                             eval_freq=pick(args.eval_freq, "eval_freq", None),
+                             periodic_episodes=pick(args.periodic_episodes, "periodic_episodes", 50),
+                             overrides=overrides)
+        except (ValueError, TypeError) as exc:
+            ap.error(str(exc))
+        name = args.name or conf.get("name") or time.strftime("sweep-%Y%m%d-%H%M%S")
+        out = args.out or (Path(conf["out"]) if conf.get("out") else Path("sweeps") / name)
+    try:
+        res = run_sweep(spec, out, resume=args.resume is not None, address=args.address, num_cpus=args.num_cpus,
+                        cpus_per_trial=args.cpus_per_trial, max_failures=args.max_failures,
+                        max_concurrent=args.max_concurrent, search=args.search, num_samples=args.num_samples,
+                        search_seed=args.search_seed, verbose=args.verbose, reps=args.reps,
+                        fault={"after_timesteps": args.inject_fault} if args.inject_fault else None)
+    except (FileNotFoundError, FileExistsError, ValueError) as exc:
+        print(f"python -m controllers.sweep: error: {exc}", file=sys.stderr)
+        return 2
+    print()
+    print(markdown_table(res.aggregate))
+    if res.best:
+        print(f"best configuration (objective {res.best['objective']:.4f}): python train.py --env {res.best['env']} "
+              f"--algo {res.best['method']} {res.best['train_py']}")
+    print(f"{res.message}; wrote {res.out}/aggregate.md, aggregate.json, trials.json, final.png, curves.png")
+    if res.interrupted:
+        return 130
+    return 0 if res.success else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
