@@ -774,8 +774,9 @@ def _plots(out, rows, records):
         axes[1, j].set_yscale("log")
         axes[0, j].set_ylim(0, 1.05)
         axes[0, j].set_title(_alias(env))
-        axes[0, j].legend(fontsize=8)
-    fig.tight_layout()
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=len(labels), fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
     fig.savefig(out / "final.png", dpi=110)
     plt.close(fig)
     # learning curves: IQM over seeds at each evaluation step, bootstrap band
@@ -785,19 +786,19 @@ def _plots(out, rows, records):
             curves.setdefault((r["env"], r["method"]), []).append(r["curve"])
     if not curves:
         return
-    fig, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 3.6), squeeze=False)
+    fig, axes = plt.subplots(2, len(envs), figsize=(5.5 * len(envs), 6.0), squeeze=False, sharex="col")
     for (env, method), cs in sorted(curves.items()):
-        ax = axes[0, envs.index(env)]
         steps = sorted(set.intersection(*[{c[0] for c in cur} for cur in cs]))
         if not steps:
             continue
-        mat = np.array([[next(c[1] for c in cur if c[0] == t) for t in steps] for cur in cs])  # (seeds, steps)
-        mid = iqm(mat, axis=0)
-        band = np.array([stratified_bootstrap_ci(mat[:, [i]], reps=2000) for i in range(len(steps))])
-        ax.plot(steps, mid, "o-", label=f"{method} ({len(cs)} seeds)")
-        ax.fill_between(steps, band[:, 0], band[:, 1], alpha=0.25)
+        for k, ax in enumerate(axes[:, envs.index(env)]):  # k = 0 success, 1 cost
+            mat = np.array([[next(c[1 + k] for c in cur if c[0] == t) for t in steps] for cur in cs])  # (seeds, steps)
+            band = np.array([stratified_bootstrap_ci(mat[:, [i]], reps=2000) for i in range(len(steps))])
+            line, = ax.plot(np.array(steps) / 1e3, iqm(mat, axis=0), "o-", label=f"{method} ({len(cs)} seeds)")
+            ax.fill_between(np.array(steps) / 1e3, band[:, 0], band[:, 1], alpha=0.25, color=line.get_color())
     for j, env in enumerate(envs):
-        axes[0, j].set(title=_alias(env), xlabel="environment steps", ylabel="success (IQM, 95 % CI)", ylim=(-0.02, 1.05))
+        axes[0, j].set(title=f"{_alias(env)}: periodic evaluations", ylabel="success (IQM, 95 % CI)", ylim=(-0.02, 1.05))
+        axes[1, j].set(xlabel="environment steps [thousands]", ylabel="cost (IQM, 95 % CI)", yscale="log")
         axes[0, j].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "curves.png", dpi=110)

@@ -227,3 +227,24 @@ def test_interrupted_sweep_resumes_without_rerunning_finished_trials(ray_local, 
     final = json.loads((out / "trials.json").read_text())
     assert len(final["trials"]) == 4 and not final["unfinished"] and not final["errors"]
     assert len(json.loads((out / "aggregate.json").read_text())["rows"]) == 2
+
+
+def test_search_with_optuna_and_asha_writes_the_best_configuration(ray_local, tmp_path, capsys):
+    pytest.importorskip("optuna")
+    out = tmp_path / "search"
+    argv = ["--search", "--env", "hawkmoth", "--method", "ppo", "--num-samples", "3", "--seeds", "0",
+            "--out", str(out)] + TINY
+    assert sweep.main(argv) == 0
+    printed = capsys.readouterr().out
+    best = json.loads((out / "best_config.json").read_text())
+    space = set(sweep.SEARCH_SPACES["ppo"](__import__("ray").tune))
+    assert space <= set(best["config"]) and best["config"]["n_envs"] in (4, "4")
+    assert f"python train.py --env {best['env']} --algo ppo --set" in printed
+    data = json.loads((out / "trials.json").read_text())
+    assert len(data["trials"]) == 3 and len({json.dumps(t["config"], sort_keys=True) for t in data["trials"]}) == 3
+    full = [t for t in data["trials"] if not t["stopped_early"]]
+    assert full and best["objective"] == max(t["objective"] for t in full)
+    for t in data["trials"]:  # ASHA's rungs: 1024 steps, then the 2048 budget
+        assert t["curve"] and t["curve"][0][0] == 1024
+        if t["stopped_early"]:  # its objective is that of its last periodic evaluation
+            assert t["objective"] == pytest.approx(sweep._objective(*t["curve"][-1][1:]))

@@ -68,12 +68,30 @@ def copy_run(src, dst):
     (["--eval-episodes", "0"], "--eval-episodes"),
     (["--eval-freq", "x"], "--eval-freq"),
     (["--env", "moth"], "--env"),
+    (["--set", "learning_rat=1e-3"], "learning_rat"),  # a setting the config does not have
+    (["--set", "gamma=1.5"], "gamma must be in (0, 1]"),
+    (["--set", "n_steps=12.5"], "n_steps must be an integer"),
+    (["--set", "learning_rate"], "KEY=VALUE"),
 ])
 def test_bad_arguments_are_argparse_errors(argv, match, capsys, tmp_path):
     with pytest.raises(SystemExit) as ex:
         train.parse_args(argv + ["--out", str(tmp_path / "o")])
     assert ex.value.code == 2
     assert match in capsys.readouterr().err
+
+
+def test_set_overrides_are_typed_recorded_and_kept_by_resume(tmp_path):
+    out = tmp_path / "o"
+    args = train.parse_args(["--set", "learning_rate=1e-3", "--set", "net_arch=32,32", "--out", str(out)])
+    assert args.overrides == {"learning_rate": 1e-3, "net_arch": [32, 32]}
+    (out / "model.zip").write_bytes(b"")  # a run to resume: its progress.json holds the overrides
+    (out / "vecnormalize.pkl").write_bytes(b"")
+    (out / "progress.json").write_text(json.dumps({"algo": "ppo", "env_id": "flapenv/HawkmothHover-v0",
+                                                   "overrides": args.overrides}))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("controllers.rl.detect_algo", lambda path: "ppo")
+        resumed = train.parse_args(["--resume", str(out), "--set", "n_epochs=3"])
+    assert resumed.overrides == {"learning_rate": 1e-3, "net_arch": [32, 32], "n_epochs": 3}
 
 
 def test_unwritable_out_is_an_argparse_error(tmp_path, capsys):
