@@ -113,7 +113,8 @@ AVERAGED_DLQR_SETTINGS = {
 
 def alias_of(task) -> str:
     """``"hawkmoth"`` or ``"bird"`` for a task (by its ``name``)."""
-    names = {"HawkmothHover": "hawkmoth", "BirdFlight": "bird"}
+    names = {"HawkmothHover": "hawkmoth", "BirdFlight": "bird",  # and the tasks beyond regulation
+             "HawkmothAltitude": "hawkmoth", "HawkmothGusts": "hawkmoth", "BirdClimb": "bird", "BirdGusts": "bird"}
     try:
         return names[task.name]
     except (AttributeError, KeyError):

@@ -1,7 +1,9 @@
 """Evaluate policies on the flier environments.
 
-``python -m controllers.evaluate`` compares open loop, averaged LQR, Floquet-LQR and trained
-agents (any stable-baselines3 algorithm, or any object with ``predict``) on both environments —
+``python -m controllers.evaluate`` compares open loop, averaged LQR, Floquet-LQR, LQI, MPC and
+trained agents (any stable-baselines3 algorithm, or any object with ``predict``) on every
+registered task (:data:`ALIASES`: the two regulation tasks and the tasks beyond regulation —
+altitude change, gust schedules, climb — each design made around the task's target cycle) —
 success rate, mean time in the envelope, mean cost, control effort, robustness to gusts and
 parameter randomisation, each with a 95 % confidence interval — and the closed-loop Floquet
 multipliers each classical design predicts versus those measured on the full periodic model. It
@@ -14,6 +16,9 @@ Examples::
         --agent runs/hawkmoth__sac/latest --agent runs/hawkmoth__td3__s0__20250101-120000
     python -m controllers.evaluate --agent runs/hawkmoth__sac__s0__* --controllers agents   # seeds pooled
     python -m controllers.evaluate --agent mypkg.policies:make_policy       # factory(env_id) -> predict()
+
+Scenarios (:data:`SCENARIOS`): nominal, one 1 − cos gust, ±10 % parameters, and a large start (4
+along the unstable Floquet mode) where the inputs saturate (MPC vs the LQRs).
 
 Success: the flier stays inside the envelope for the whole episode and ends near the trim cycle:
 the reward's weighted deviation ``sqrt(Σ wᵢ (δxᵢ/sᵢ)²) ≤ near`` at the last decision (default
@@ -184,22 +189,38 @@ def pool_runs(results):
 # ---------------------------------------------------------------------------------------------
 # the comparison command
 # ---------------------------------------------------------------------------------------------
-ALIASES = {"hawkmoth": flapenv.HAWKMOTH_ID, "bird": flapenv.BIRD_ID}
+ALIASES = {"hawkmoth": flapenv.HAWKMOTH_ID, "bird": flapenv.BIRD_ID,
+           # tasks beyond regulation: the designs are made around each task's target cycle
+           "hawkmoth_altitude": flapenv.HAWKMOTH_ALTITUDE_ID, "hawkmoth_gusts": flapenv.HAWKMOTH_GUSTS_ID,
+           "bird_climb": flapenv.BIRD_CLIMB_ID, "bird_gusts": flapenv.BIRD_GUSTS_ID}
+#: the flier of each alias (its scenarios' disturbance sizes)
+FLIER = {a: ("hawkmoth" if a.startswith("hawkmoth") else "bird") for a in ALIASES}
 
-#: disturbance scenarios: (env kwargs per env alias)
+_GUST = {
+    # 1 − cos vertical gusts, onset at a random time early in the episode: hawkmoth 0.5 m/s
+    # over 4 wingbeats (about half its hover induced velocity, sqrt(mg / 2ρπR²) ≈ 0.9 m/s);
+    # bird 2 m/s over 2 wingbeats (about 10 % of its 19 m/s airspeed)
+    "hawkmoth": {"gust": {"amplitude": 0.5, "duration": 0.152, "start_range": (0.0, 0.4)}},
+    "bird": {"gust": {"amplitude": 2.0, "duration": 0.5, "start_range": (0.0, 2.5)}},
+}
+_RANDOMIZED = {
+    "hawkmoth": {"randomize": {"mass": 0.1, "inertia": 0.1}},
+    "bird": {"randomize": {"mass": 0.1, "inertia": 0.1, "root_offset": 0.005}},
+}
+#: MPC vs LQR where the inputs saturate: a start 4 (8 success radii) along the unstable Floquet
+#: mode at the nominal authority. Measured (50 episodes): at 1.5-2 under 2 % of the action
+#: components reach the bounds on either flier, at 4 the bird's Floquet LQR and MPC sit on a bound
+#: in 9 % of them and the hawkmoth's averaged LQR in 18 % (it loses 84 % of the episodes), while
+#: the hawkmoth's Floquet LQR stays below 1 % (its unstable pair is cheap to control).
+_LARGE = {"perturbation": 4.0, "perturbation_direction": "unstable"}
+
+#: scenarios: env kwargs per env alias (an alias missing from a scenario does not run it: the
+#: gust-schedule tasks have their gusts already)
 SCENARIOS = {
-    "nominal": {"hawkmoth": {}, "bird": {}},
-    "gust": {
-        # 1 − cos vertical gusts, onset at a random time early in the episode: hawkmoth 0.5 m/s
-        # over 4 wingbeats (about half its hover induced velocity, sqrt(mg / 2ρπR²) ≈ 0.9 m/s);
-        # bird 2 m/s over 2 wingbeats (about 10 % of its 19 m/s airspeed)
-        "hawkmoth": {"gust": {"amplitude": 0.5, "duration": 0.152, "start_range": (0.0, 0.4)}},
-        "bird": {"gust": {"amplitude": 2.0, "duration": 0.5, "start_range": (0.0, 2.5)}},
-    },
-    "randomized": {
-        "hawkmoth": {"randomize": {"mass": 0.1, "inertia": 0.1}},
-        "bird": {"randomize": {"mass": 0.1, "inertia": 0.1, "root_offset": 0.005}},
-    },
+    "nominal": {a: {} for a in ALIASES},
+    "gust": {a: _GUST[FLIER[a]] for a in ALIASES if not a.endswith("_gusts")},
+    "randomized": {a: _RANDOMIZED[FLIER[a]] for a in ALIASES},
+    "large_perturbation": {a: _LARGE for a in ALIASES},
 }
 
 
@@ -222,7 +243,7 @@ def classical_designs(alias, task, D, r_scale=None, multipliers=True):
     from .linear import closed_loop_monodromy, floquet_lqr, interval_maps
 
     Q, R = lqr_weights(task)
-    am = hawkmoth_averaged(task) if alias == "hawkmoth" else bird_averaged(task)
+    am = hawkmoth_averaged(task) if FLIER.get(alias, alias) == "hawkmoth" else bird_averaged(task)
     maps = interval_maps(task, D)
     out = {"averaged_model": am, "maps": maps, "designs": {}}
     for des in (averaged_design(task, r_scale=r_scale, model=am), floquet_lqr(maps, Q, R)):
@@ -326,6 +347,8 @@ def default_agents(alias, runs):
     out = []
     for algo in ALGOS:
         ptr = latest_pointer(runs, alias, algo)
+        if not (ptr.is_symlink() or ptr.exists()):  # train.py names runs of ids without an alias by the id
+            ptr = latest_pointer(runs, ALIASES[alias].replace("/", "_"), algo)
         path = ptr if (ptr.is_symlink() or ptr.exists()) else None
         if path is None and algo == "ppo" and (runs / alias / "model.zip").exists():
             path = runs / alias
@@ -359,7 +382,7 @@ def main(argv=None):
 
     ap = argparse.ArgumentParser(prog="python -m controllers.evaluate", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--env", nargs="+", default=["hawkmoth", "bird"], choices=list(ALIASES))
+    ap.add_argument("--env", nargs="+", default=list(ALIASES), choices=list(ALIASES))
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=20_000)
     ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS,
@@ -405,7 +428,8 @@ def main(argv=None):
                     agents[ALIASES[alias]].setdefault(label, []).append(pol)
 
     classical = [c for c in CONTROLLERS[:-1] if c in ctrl]
-    total = sum((len(classical) + sum(len(v) for v in agents[e].values())) * len(args.scenarios) for e in env_ids)
+    total = sum((len(classical) + sum(len(v) for v in agents[e].values()))
+                * sum(a in SCENARIOS[sc] for sc in args.scenarios) for a, e in zip(args.env, env_ids))
     bar = tqdm(total=total, unit="eval", disable=True if args.no_progress else None)
     results, multipliers, lines = {}, {}, []
     for alias in args.env:
@@ -425,7 +449,7 @@ def main(argv=None):
                 if key.lower() in ctrl:
                     rows[key] = (name, [LinearPolicy.from_design(des, task)])
             if not args.no_multipliers:
-                mult = _multipliers(alias, task, cd)
+                mult = _multipliers(alias, task, cd, sweep=alias in ("hawkmoth", "bird"))
                 multipliers[env_id] = mult
         for kind in ("averaged", "floquet"):
             if f"{kind}_lqi" in ctrl:
@@ -444,6 +468,8 @@ def main(argv=None):
         for key, (label, pols) in rows.items():
             res_env[key] = {}
             for sc in args.scenarios:
+                if alias not in SCENARIOS[sc]:
+                    continue
                 bar.set_description(f"{alias}: {label}, {sc}")
                 per_run = []
                 for pol in pols:
@@ -489,7 +515,7 @@ def main(argv=None):
         for name in ("averaged LQR", "Floquet LQR"):
             m = mult[name]
             print(f"| {env_id} | {name} | {m['predicted_spectral_radius']:.4f} | {m['measured_spectral_radius']:.4f} |")
-        for s in mult["averaged_LQR_gain_sweep"]:
+        for s in mult.get("averaged_LQR_gain_sweep", ()):
             print(f"| {env_id} | averaged LQR, hold T/{s['hold']}, R × {s['R_scale']:g} | {s['predicted_spectral_radius']:.4f} | "
                   f"{s['measured_spectral_radius']:.4f} |")
     if args.json:
@@ -502,9 +528,9 @@ def main(argv=None):
     return 0
 
 
-def _multipliers(alias, task, cd):
-    """Open-loop, designed and measured closed-loop multipliers, and the averaged-LQR gain sweep
-    (where averaging mispredicts: higher gain, smaller R)."""
+def _multipliers(alias, task, cd, sweep=True):
+    """Open-loop, designed and measured closed-loop multipliers, and (``sweep``) the averaged-LQR
+    gain sweep (where averaging mispredicts: higher gain, smaller R)."""
     am = cd["averaged_model"]
     T = task.trim.period
     mult = {"open_loop": {"floquet": task.trim.multipliers, "floquet_exponents": task.trim.exponents,
@@ -514,6 +540,8 @@ def _multipliers(alias, task, cd):
         mult[name] = {"predicted": des.predicted_multipliers, "measured": mu,
                       "predicted_spectral_radius": float(np.max(np.abs(des.predicted_multipliers))),
                       "measured_spectral_radius": float(np.max(np.abs(mu))), "fixed_point_residual": resid}
+    if not sweep:
+        return mult
     from .averaged import averaged_gain_sweep
 
     sweep = [{"R_scale": r["R_scale"], "hold": r["hold"], "predicted_spectral_radius": r["predicted"],
@@ -578,7 +606,9 @@ def _figures(out, alias, task, mult, res_env):
 
     if mult is None:
         return
-    sw = mult["averaged_LQR_gain_sweep"]
+    sw = mult.get("averaged_LQR_gain_sweep")
+    if not sw:
+        return
     fig, a = plt.subplots(figsize=(5, 3.5))
     for hold in sorted({s["hold"] for s in sw}):
         ss = [s for s in sw if s["hold"] == hold]

@@ -171,6 +171,14 @@ CONFIGS = {
     "ppo": {
         flapenv.HAWKMOTH_ID: PPOConfig(),
         flapenv.BIRD_ID: PPOConfig(n_envs=32, n_steps=64, batch_size=512, gamma=0.98, total_timesteps=200_000),
+        # tasks beyond regulation: each its flier's regulation setting (episodes, scales and
+        # action ranges are the same; measured success in the README's task table)
+        flapenv.HAWKMOTH_ALTITUDE_ID: PPOConfig(),
+        # four gusts per episode: at the hover's 300k steps 22 % success (cost 298); 1M steps
+        # (1.4 min on 2 cores): 100 %, cost 12.6 (seed 0, 100 seeded episodes)
+        flapenv.HAWKMOTH_GUSTS_ID: PPOConfig(total_timesteps=1_000_000),
+        flapenv.BIRD_CLIMB_ID: PPOConfig(n_envs=32, n_steps=64, batch_size=512, gamma=0.98, total_timesteps=200_000),
+        flapenv.BIRD_GUSTS_ID: PPOConfig(n_envs=32, n_steps=64, batch_size=512, gamma=0.98, total_timesteps=200_000),
     },
     "sac": {
         flapenv.HAWKMOTH_ID: SACConfig(),

@@ -167,6 +167,9 @@ class SweepSpec:
         bad = [s for s in self.scenarios if s not in SCENARIOS]
         if bad:
             raise ValueError(f"scenarios: unknown {bad}; one of {list(SCENARIOS)}")
+        for e in self.envs:
+            if not any(_alias(e) in SCENARIOS[sc] for sc in self.scenarios):
+                raise ValueError(f"scenarios: none of {list(self.scenarios)} is defined for {_alias(e)}")
         for name, lo in (("timesteps", 1), ("eval_freq", 1), ("eval_episodes", 1), ("periodic_episodes", 1),
                          ("eval_seed", 0)):
             v = getattr(self, name)
@@ -238,21 +241,31 @@ def trial_key(config):
 def _scenario_kwargs(scenario, env_id):
     from .evaluate import SCENARIOS
 
-    return SCENARIOS[scenario].get(_alias(env_id), {})
+    return SCENARIOS[scenario][_alias(env_id)]
 
 
 def _evaluate_scenarios(policy, config):
     from .evaluate import evaluate_controller
 
+    from .evaluate import SCENARIOS
+
     env_id, out = config["env"], {}
     seed = config["eval_seed"] + EPISODE_SEED_STRIDE * config["seed"]
     for sc in config["scenarios"]:
+        if _alias(env_id) not in SCENARIOS[sc]:  # e.g. "gust" on a task with its own gust schedule
+            out.update({f"{sc}/{k}": None for k in METRICS})
+            continue
         r = evaluate_controller(policy, env_id, config["eval_episodes"], seed=seed,
                                 env_kwargs=_scenario_kwargs(sc, env_id))
         out.update({f"{sc}/{k}": r[k] for k in METRICS})
         lo, hi = r["success_rate_ci95"]
         out[f"{sc}/success_rate_ci95_lo"], out[f"{sc}/success_rate_ci95_hi"] = lo, hi
     return out
+
+
+def _first_run(config, res):
+    """The first scenario of the sweep that ran on this env (its metrics are the trial's headline)."""
+    return next((sc for sc in config["scenarios"] if res[f"{sc}/success_rate"] is not None), config["scenarios"][0])
 
 
 _DESIGNS = {}  # (env_id, method) -> policy: a reused Ray actor designs each controller once
@@ -305,7 +318,7 @@ def run_trial(config):
     t0 = time.perf_counter()
     policy = build_controller(config["method"], config["env"])
     res = _evaluate_scenarios(policy, config)
-    first = config["scenarios"][0]
+    first = _first_run(config, res)
     tune.report({"phase": "final", "timesteps": 0, "success_rate": res[f"{first}/success_rate"],
                  "mean_cost": res[f"{first}/mean_cost"],
                  "objective": _objective(res[f"{first}/success_rate"], res[f"{first}/mean_cost"]),
@@ -412,7 +425,7 @@ def _rl_trial(config):
                            "objective": _objective(fin["success_rate"], fin["mean_cost"])}, run_dir / "model.zip")
     summary = json.loads((run_dir / "summary.json").read_text())
     res = _evaluate_scenarios(SB3Policy.from_run(run_dir), config)
-    first = config["scenarios"][0]
+    first = _first_run(config, res)
     tune.report({"phase": "final", "timesteps": summary["timesteps"], "success_rate": res[f"{first}/success_rate"],
                  "mean_cost": res[f"{first}/mean_cost"],
                  "mean_time_in_envelope_s": res[f"{first}/mean_time_in_envelope_s"],
@@ -865,15 +878,21 @@ def main(argv=None):
         rows = aggregate_dir(args.aggregate, reps=args.reps)
         print(markdown_table(rows))
         return 0
-    for name in ("num_samples", "max_failures", "reps"):
-        if getattr(args, name) < (0 if name == "max_failures" else 1):
-            ap.error(f"--{name.replace('_', '-')} must be >= {0 if name == 'max_failures' else 1}")
+    for name in ("num_samples", "max_failures", "reps", "num_cpus", "max_concurrent"):
+        lo = 0 if name == "max_failures" else 1
+        if getattr(args, name) is not None and getattr(args, name) < lo:
+            ap.error(f"--{name.replace('_', '-')} must be >= {lo}, got {getattr(args, name)}")
     if args.cpus_per_trial <= 0 or not math.isfinite(args.cpus_per_trial):
         ap.error("--cpus-per-trial must be > 0")
     if args.resume is not None:
         spec, out = None, args.resume
     else:
-        conf = _load_config(args.config) if args.config else {}
+        try:
+            conf = _load_config(args.config) if args.config else {}
+        except (OSError, ValueError) as exc:  # (tomllib.TOMLDecodeError and JSONDecodeError are ValueErrors)
+            ap.error(f"--config {args.config}: {exc}")
+        if not isinstance(conf, dict):
+            ap.error(f"--config {args.config}: expected a table of settings, got {type(conf).__name__}")
         allowed = {"env", "method", "seeds", "scenarios", "timesteps", "eval_episodes", "eval_seed", "eval_freq",
                    "periodic_episodes", "set", "name", "out"}
         unknown = sorted(set(conf) - allowed)
@@ -889,6 +908,7 @@ def main(argv=None):
         pick = lambda opt, key, default: opt if opt is not None else conf.get(key, default)  # noqa: E731
         try:
             seeds = pick(args.seeds, "seeds", ["0-4"])
+            seeds = [seeds] if isinstance(seeds, (str, int)) else seeds  # "0-4" or 3 in a config file
             spec = SweepSpec(envs=tuple(pick(args.env, "env", ["hawkmoth"])),
                              methods=tuple(pick(args.method, "method", ["ppo"])),
                              seeds=parse_seeds(seeds) if any(isinstance(s, str) for s in seeds) else tuple(seeds),

@@ -80,7 +80,7 @@ from pathlib import Path
 import flapenv
 from controllers.rl import ALGOS, strict_json  # ALGOS: ("ppo", "sac", "td3")
 
-ALIASES = {"hawkmoth": flapenv.HAWKMOTH_ID, "bird": flapenv.BIRD_ID}
+from controllers.evaluate import ALIASES  # noqa: E402  (hawkmoth, bird and the tasks beyond regulation)
 RUNS = Path("runs")  # where runs without --out go
 #: files whose presence means a directory holds a run
 RUN_FILES = ("model.zip", "vecnormalize.pkl", "best_model.zip", "best_vecnormalize.pkl", "replay_buffer.pkl",

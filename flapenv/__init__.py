@@ -13,6 +13,13 @@ __version__ = "0.1.0"
 
 HAWKMOTH_ID = "flapenv/HawkmothHover-v0"
 BIRD_ID = "flapenv/BirdFlight-v0"
+# tasks beyond regulation (issue 12): altitude change, gust schedules, climb transition
+HAWKMOTH_ALTITUDE_ID = "flapenv/HawkmothAltitude-v0"
+HAWKMOTH_GUSTS_ID = "flapenv/HawkmothGusts-v0"
+BIRD_CLIMB_ID = "flapenv/BirdClimb-v0"
+BIRD_GUSTS_ID = "flapenv/BirdGusts-v0"
+#: every registered id, the two regulation tasks first
+ENV_IDS = (HAWKMOTH_ID, BIRD_ID, HAWKMOTH_ALTITUDE_ID, HAWKMOTH_GUSTS_ID, BIRD_CLIMB_ID, BIRD_GUSTS_ID)
 
 
 def _register():
@@ -33,6 +40,23 @@ def _register():
             max_episode_steps=80,  # 40 wingbeats (10 s) at 2 decisions per wingbeat
             reward_threshold=75.0,  # Floquet-LQR and PPO score ≈ 79/80
         )
+    for env_id, module, cls, steps, threshold in _TASKS:
+        if env_id not in registry:
+            register(id=env_id, entry_point=f"flapenv.envs.{module}:{cls}Env",
+                     vector_entry_point=f"flapenv.envs.{module}:{cls}VectorEnv",
+                     max_episode_steps=steps, reward_threshold=threshold)
+
+
+#: (id, module, class stem, max_episode_steps, reward_threshold) of the tasks beyond regulation;
+#: episodes as long as their flier's regulation task (40 wingbeats); thresholds about the 5th
+#: percentile of the return of the Floquet-LQR designed for the task over 100 seeded episodes
+#: (its mean returns 142.6, 148.6, 76.7, 68.5; open loop 1.2, 7.1, 3.0, 4.0; tests/test_tasks.py)
+_TASKS = (
+    (HAWKMOTH_ALTITUDE_ID, "hawkmoth", "HawkmothAltitude", 160, 135.0),
+    (HAWKMOTH_GUSTS_ID, "hawkmoth", "HawkmothGusts", 160, 145.0),
+    (BIRD_CLIMB_ID, "bird", "BirdClimb", 80, 73.0),
+    (BIRD_GUSTS_ID, "bird", "BirdGusts", 80, 64.0),
+)
 
 
 _register()

@@ -29,8 +29,13 @@ REGENERATE = "python -m flapenv.analyses.trim --regenerate"
 #: Largest accepted relative periodicity residual |x(T) − x(0)| / max|x| of a loaded cycle.
 PERIODICITY_TOL = 1e-6
 
-__all__ = ["TrimCycle", "TrimFileError", "DATA_DIR", "REGENERATE", "load_trim", "params_record",
+__all__ = ["TrimCycle", "TrimFileError", "DATA_DIR", "REGENERATE", "SHIPPED", "load_trim", "params_record",
            "array_checksum"]
+
+#: The shipped cycles, ``flapenv/data/<name>_trim.npz``, and the flier each belongs to: the two
+#: reference cycles (hawkmoth hover, bird level flight) and the bird's climbing and descending
+#: cycles of its flapping-amplitude family (the targets of ``flapenv/BirdClimb-v0``).
+SHIPPED = {"hawkmoth": "hawkmoth", "bird": "bird", "bird_climb": "bird", "bird_descend": "bird"}
 
 
 class TrimFileError(ValueError):
@@ -219,9 +224,10 @@ class TrimCycle:
 
 
 def load_trim(name: str) -> TrimCycle:
-    """Load a shipped trim cycle by flier name (``"hawkmoth"`` or ``"bird"``), validated."""
-    if name not in ("hawkmoth", "bird"):
-        raise ValueError(f"name must be 'hawkmoth' or 'bird', got {name!r}")
+    """Load a shipped trim cycle by name (:data:`SHIPPED`: ``"hawkmoth"``, ``"bird"``,
+    ``"bird_climb"``, ``"bird_descend"``), validated."""
+    if name not in SHIPPED:
+        raise ValueError(f"name must be one of {tuple(SHIPPED)}, got {name!r}")
     return TrimCycle.load(DATA_DIR / f"{name}_trim.npz", regenerate=f"{REGENERATE} {name}")
 
 
@@ -230,12 +236,12 @@ def main(argv=None):
 
     ap = argparse.ArgumentParser(prog="python -m flapenv.trim",
                                  description=f"Show the shipped trim cycles (regenerate: `{REGENERATE}`).")
-    ap.add_argument("names", nargs="*", metavar="name", help="hawkmoth and/or bird (default: both)")
+    ap.add_argument("names", nargs="*", metavar="name", help=f"any of {', '.join(SHIPPED)} (default: all)")
     args = ap.parse_args(argv)
-    bad = [n for n in args.names if n not in ("hawkmoth", "bird")]
+    bad = [n for n in args.names if n not in SHIPPED]
     if bad:
-        ap.error(f"unknown flier(s) {bad}; choose from ['bird', 'hawkmoth']")
-    for name in args.names or ["hawkmoth", "bird"]:
+        ap.error(f"unknown cycle(s) {bad}; choose from {sorted(SHIPPED)}")
+    for name in args.names or list(SHIPPED):
         tc = load_trim(name)
         mu = ", ".join(f"{m.real:.4f}{m.imag:+.4f}j" for m in tc.multipliers)
         print(f"{name}: T = {tc.period:.6g} s, {tc.n_nodes} steps, inputs {tc.inputs}, multipliers [{mu}]")

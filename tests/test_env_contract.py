@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 import flapenv
 
-IDS = [flapenv.HAWKMOTH_ID, flapenv.BIRD_ID]
+IDS = list(flapenv.ENV_IDS)  # the regulation tasks and the tasks beyond regulation
 PROFILE = dict(max_examples=int(os.environ.get("FLAPENV_HYPOTHESIS_EXAMPLES", 25)), deadline=None,
                derandomize=True, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 
@@ -123,12 +123,15 @@ def test_reset_contract(env_id, vector, options, seed):
 @pytest.mark.parametrize("env_id", IDS)
 @settings(**dict(PROFILE, max_examples=max(5, PROFILE["max_examples"] // 2)))
 @given(kw=st.dictionaries(st.sampled_from(["perturbation", "decisions_per_wingbeat", "perturbation_direction",
-                                           "randomize", "gust", "turbulence", "realism"]), weird_values, max_size=2))
+                                           "randomize", "gust", "turbulence", "realism", "gust_schedule",
+                                           "climb_m", "target"]), weird_values, max_size=2))
 def test_constructor_contract(env_id, kw):
+    # climb_m / target belong to the altitude / climb tasks: elsewhere Python's TypeError names them
     try:
         env = gym.make(env_id, **kw)
     except (ValueError, TypeError) as e:
-        _names_argument(e, *(list(kw) + ["gust", "turbulence", "amplitude", "duration", "start", "sigma", "realism"]))
+        _names_argument(e, *(list(kw) + ["gust", "turbulence", "amplitude", "duration", "start", "sigma", "realism",
+                                         "gust_schedule"]))
         return
     obs, _ = env.reset(seed=0)
     _check_obs(env.observation_space, obs)

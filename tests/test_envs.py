@@ -14,7 +14,11 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import flapenv
 
-ENV_IDS = [i for i in (flapenv.HAWKMOTH_ID, getattr(flapenv, "BIRD_ID", None)) if i in gym.registry]
+#: every registered id (the contract: checkers, seeding, scalar == vector, validation, rendering)
+ENV_IDS = [i for i in flapenv.ENV_IDS if i in gym.registry]
+#: the regulation tasks, whose episodes start on the reference cycle in calm air (the physics
+#: tests below that assume it; the tasks beyond regulation have theirs in tests/test_tasks.py)
+REGULATION_IDS = [flapenv.HAWKMOTH_ID, flapenv.BIRD_ID]
 
 # Warnings we accept from the checkers, and why: none is needed today (both checkers are silent);
 # add the message fragment and the reason here if a checker starts warning about a deliberate
@@ -24,6 +28,11 @@ WHITELIST = ()
 
 @pytest.fixture(params=ENV_IDS)
 def env_id(request):
+    return request.param
+
+
+@pytest.fixture(params=REGULATION_IDS)
+def regulation_id(request):
     return request.param
 
 
@@ -127,8 +136,8 @@ def _floquet_run(env, direction, phase, beats, size=1e-4):
     return c0[:, 0] + 1j * c0[:, 1], c1[:, 0] + 1j * c1[:, 1]
 
 
-def test_zero_action_stays_on_trim_cycle(env_id):
-    env = gym.make(env_id)
+def test_zero_action_stays_on_trim_cycle(regulation_id):
+    env = gym.make(regulation_id)
     core = env.unwrapped.core
     env.reset(seed=0, options={"perturbation": 0.0})
     for _ in range(10 * core.cfg.decisions_per_wingbeat):
@@ -139,8 +148,8 @@ def test_zero_action_stays_on_trim_cycle(env_id):
 
 
 @pytest.mark.parametrize("phase", [0.0, 0.5])
-def test_unstable_and_stable_modes_grow_at_their_multipliers(env_id, phase):
-    env = gym.make(env_id)
+def test_unstable_and_stable_modes_grow_at_their_multipliers(regulation_id, phase):
+    env = gym.make(regulation_id)
     mu = env.unwrapped.task.trim.multipliers
     beats = 5
     for direction in ("unstable", "stable"):
@@ -206,28 +215,28 @@ def test_record_video_wrapper(env_id, tmp_path):
     assert list((tmp_path / "videos").glob("*.mp4"))
 
 
-def test_gust_perturbs_and_turbulence_is_seeded(env_id):
-    gust = {"amplitude": 0.5 if "Hawkmoth" in env_id else 2.0, "duration": 0.1, "start": 0.0}
+def test_gust_perturbs_and_turbulence_is_seeded(regulation_id):
+    gust = {"amplitude": 0.5 if "Hawkmoth" in regulation_id else 2.0, "duration": 0.1, "start": 0.0}
     runs = {}
     for name, kw in (("calm", {}), ("gust", {"gust": gust}), ("turb", {"turbulence": True}), ("turb2", {"turbulence": True})):
-        env = gym.make(env_id, **kw)
+        env = gym.make(regulation_id, **kw)
         _, info = env.reset(seed=5, options={"perturbation": 0.0})
         for _ in range(4):
             _, _, term, _, info = env.step(np.zeros(env.action_space.shape, np.float32))
         runs[name] = info["deviation"]
-    scale = gym.make(env_id).unwrapped.core.scale
+    scale = gym.make(regulation_id).unwrapped.core.scale
     assert np.max(np.abs(runs["calm"]) / scale) < 1e-5
     assert np.max(np.abs(runs["gust"]) / scale) > 1e-3  # the gust pushes the flier off the cycle
     assert np.max(np.abs(runs["turb"]) / scale) > 1e-4
     np.testing.assert_array_equal(runs["turb"], runs["turb2"])  # same seed, same turbulence
 
 
-def test_parameter_randomisation_changes_dynamics_reproducibly(env_id):
-    names = gym.make(env_id).unwrapped.task.randomizable
+def test_parameter_randomisation_changes_dynamics_reproducibly(regulation_id):
+    names = gym.make(regulation_id).unwrapped.task.randomizable
     spec = {n: (0.005 if n == "root_offset" else 0.2) for n in names}
     devs = []
     for _ in range(2):
-        env = gym.make(env_id, randomize=spec)
+        env = gym.make(regulation_id, randomize=spec)
         _, info = env.reset(seed=9, options={"perturbation": 0.0})
         for _ in range(4):
             _, _, _, _, info = env.step(np.zeros(env.action_space.shape, np.float32))
@@ -354,8 +363,8 @@ def test_vector_env_lifecycle_and_seeds(env_id):
         v.step(np.zeros((2, 2)))
 
 
-def test_info_has_success_reward_parts_and_no_complex_numbers(env_id):
-    env = gym.make(env_id)
+def test_info_has_success_reward_parts_and_no_complex_numbers(regulation_id):
+    env = gym.make(regulation_id)
     env.reset(seed=0, options={"perturbation": 0.0})
     obs, r, term, trunc, info = env.step(np.full(2, 0.5, np.float32))
     assert info["is_success"] is True  # on the cycle: inside the success radius

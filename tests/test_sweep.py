@@ -248,3 +248,12 @@ def test_search_with_optuna_and_asha_writes_the_best_configuration(ray_local, tm
         assert t["curve"] and t["curve"][0][0] == 1024
         if t["stopped_early"]:  # its objective is that of its last periodic evaluation
             assert t["objective"] == pytest.approx(sweep._objective(*t["curve"][-1][1:]))
+
+
+def test_config_file_errors_name_the_problem(tmp_path, capsys):
+    for text, match in (('env = ["hawkmoth"]\nfoo = 1\n', "unknown keys ['foo']"), ("env = [", "--config"),
+                        ('seeds = "4-1"\n', "empty range")):
+        (tmp_path / "c.toml").write_text(text)
+        with pytest.raises(SystemExit) as ex:
+            sweep.main(["--config", str(tmp_path / "c.toml")])
+        assert ex.value.code == 2 and match in capsys.readouterr().err

@@ -16,7 +16,7 @@ from flapenv.models.hawkmoth import HawkmothParams
 from flapenv.trim import REGENERATE, TrimCycle, TrimFileError, load_trim
 
 
-@pytest.mark.parametrize("name", ["hawkmoth", "bird"])
+@pytest.mark.parametrize("name", list(flapenv.trim.SHIPPED))
 def test_shipped_cycle_matches_a_fresh_solve(name):
     shipped = load_trim(name)
     fresh = solve_trim(name)
@@ -32,7 +32,7 @@ def test_shipped_cycle_matches_a_fresh_solve(name):
     assert trim_key(name, shipped.params, shipped.inputs) == trim_key(name, fresh.params, shipped.inputs)
 
 
-@pytest.mark.parametrize("name", ["hawkmoth", "bird"])
+@pytest.mark.parametrize("name", list(flapenv.trim.SHIPPED))
 def test_shipped_cycle_is_periodic_and_floquet_consistent(name):
     tc = load_trim(name)
     assert tc.validate() is None
@@ -128,6 +128,9 @@ def test_mismatch_names_the_parameter():
     assert mismatch("bird", bird, BirdParams().with_amplitude(40.0)) is None
     why = mismatch("bird", bird, dataclasses.replace(BirdParams(), r_sh_z=-0.06))
     assert "r_sh_z" in why
+    # a climb cycle is defined by its amplitude: the level cycle is not one
+    assert mismatch("bird_climb", load_trim("bird_climb"), BirdParams()) is None
+    assert "45.5" in mismatch("bird_climb", bird, BirdParams())
     with pytest.raises(ValueError, match="m_b"):
         trim_for("hawkmoth", dataclasses.replace(HawkmothParams(), m_b=0.0017), solve=False)
 

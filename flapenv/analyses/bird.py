@@ -36,6 +36,8 @@ jacobian_routes          semi-analytical vs finite-difference multipliers (App. 
 step_refinement          multipliers at 150 → 300 → 600 steps per period
 authors_validation       the authors' code settings (parity mode) vs spec §12
 bird_trim_cycle          level-flight trim cycle for the environments (160 RK4 steps)
+bird_amplitude_cycle     the cycle of a fixed flapping amplitude (climbing or descending) on the
+                         environment grid, from the level cycle's nodes
 """
 
 from __future__ import annotations
@@ -71,6 +73,7 @@ __all__ = [
     "authors_validation",
     "authors_monodromy",
     "bird_trim_cycle",
+    "bird_amplitude_cycle",
     "sweep_point",
     "unstable_eigenvector",
 ]
@@ -571,3 +574,40 @@ def bird_trim_cycle(params: Optional[BirdParams] = None, n_steps: int = 160, *,
     }
     return TrimCycle.from_shooting("bird", res, {"A_sx": res.A_sx, "r_sh_z": p.r_sh_z}, meta,
                                    n_nodes=int(n_steps))
+
+
+def bird_amplitude_cycle(amplitude_deg: float, params: Optional[BirdParams] = None, n_steps: int = 160, *,
+                         x_guess=None, tol: float = 1e-9):
+    """The limit cycle at the fixed flapping amplitude ``amplitude_deg`` [deg] (a point of the
+    amplitude family of :func:`amplitude_sweep`: above A_sx* the bird climbs, below it descends)
+    as a :class:`flapenv.trim.TrimCycle` on a grid of ``n_steps`` RK4 steps per period, 4
+    shooting segments, solved to ``max|E| < tol`` from ``x_guess`` (the level cycle's first node
+    is a good one: the family is smooth, a step of 2-3 degrees converges in 5-7 LM iterations).
+
+    Inputs ``{"A_sx": [rad], "r_sh_z": [m]}``; ``meta`` records the mean climb rate
+    ``mean_W_ff`` [m/s, up] and the path angle [deg] besides the parameters.
+    """
+    from flapenv.trim import TrimCycle, params_record
+
+    if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 4 \
+            or n_steps % 4:
+        raise ValueError(f"n_steps must be a positive multiple of 4 (4 shooting segments), got {n_steps!r}")
+    if isinstance(amplitude_deg, bool) or not isinstance(amplitude_deg, (int, float, np.integer, np.floating)) \
+            or not (math.isfinite(amplitude_deg) and 30.0 <= amplitude_deg <= 60.0):
+        raise ValueError(f"amplitude_deg must be a number in [30, 60] degrees, got {amplitude_deg!r}")
+    p = (BirdParams() if params is None else params).with_amplitude(float(amplitude_deg))
+    guess = PAPER_GUESS if x_guess is None else x_guess
+    res = solve_cycle(p, guess, n_segments=4, n_steps=int(n_steps), tol=tol, lam0=1e-3)
+    if not res.success:
+        raise RuntimeError(f"bird cycle at A_sx = {amplitude_deg} deg did not converge: {res.message}")
+    sm = res.summary
+    meta = {
+        "source": "flapenv.analyses.bird.bird_amplitude_cycle (fixed amplitude, paper section 4.2)",
+        "params": params_record(p), "A_sx_deg": float(amplitude_deg), "mean_W_ff": sm["mean_W_ff"],
+        "mean_U_ff": sm["mean_U_ff"], "path_angle_deg": sm["path_angle_deg"], "SM": p.SM, "r_sh_z": p.r_sh_z,
+        "circulation": p.aero.circulation, "jacobian": p.aero.jacobian, "tol": tol, "lm_lam0": 1e-3,
+        "lm_nu": LM_NU, "x_guess": np.asarray(guess, float).tolist(),
+        "state": ["u [m/s]", "w [m/s]", "q [rad/s]", "theta [rad]"],
+    }
+    return TrimCycle.from_shooting("bird", res, {"A_sx": math.radians(float(amplitude_deg)), "r_sh_z": p.r_sh_z},
+                                   meta, n_nodes=int(n_steps))

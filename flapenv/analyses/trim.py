@@ -5,8 +5,8 @@
 * :func:`trim_for` — what an environment flies: the shipped cycle when the parameters are the
   ones it was solved for, else a cycle from the on-disk cache, else a fresh solve (announced,
   timed, then cached). An environment never flies a cycle solved for other parameters.
-* ``python -m flapenv.analyses.trim --regenerate [hawkmoth] [bird]`` rewrites
-  ``flapenv/data/*_trim.npz`` (a test re-solves them and compares, so shipped data cannot go
+* ``python -m flapenv.analyses.trim --regenerate [hawkmoth] [bird] [bird_climb] [bird_descend]``
+  rewrites ``flapenv/data/*_trim.npz`` (a test re-solves them and compares, so shipped data cannot go
   stale silently).
 
 Cache directory: ``$FLAPENV_CACHE_DIR`` or ``~/.cache/flapenv`` (``trim/<name>-<hash>.npz``,
@@ -17,21 +17,39 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import sys
 import time
 from pathlib import Path
 from typing import Optional
 
-from flapenv.trim import DATA_DIR, TrimCycle, TrimFileError, load_trim, params_record
+from flapenv.trim import DATA_DIR, SHIPPED, TrimCycle, TrimFileError, load_trim, params_record
 
-__all__ = ["GRID_STEPS", "solve_trim", "trim_for", "trim_key", "mismatch", "cache_dir", "main"]
+__all__ = ["GRID_STEPS", "AMPLITUDE_CYCLES", "flier_of", "solve_trim", "trim_for", "trim_key", "mismatch", "cache_dir", "main"]
 
 #: RK4 steps per wingbeat on which each cycle is solved and the environment steps: the hawkmoth
 #: needs 120 to resolve its stroke reversals, the bird's lifting line 160 (both the papers' grids
-#: refined until the multipliers settle, docs/hawkmoth.md and docs/bird.md).
-GRID_STEPS = {"hawkmoth": 120, "bird": 160}
+#: refined until the multipliers settle, docs/hawkmoth.md and docs/bird.md). The bird's climbing
+#: and descending cycles share the level cycle's grid (an episode starts on one, ends on the other).
+GRID_STEPS = {"hawkmoth": 120, "bird": 160, "bird_climb": 160, "bird_descend": 160}
 NAMES = tuple(GRID_STEPS)
+
+#: Fixed flapping amplitudes A_sx [deg] of the bird's shipped climbing and descending cycles
+#: (points of the paper's amplitude family, §4.2). Why these and not the paper's 44° / 42°: those
+#: lie 0.7° above / 1.3° below level flight (A_sx* = 43.32°), and the level cycle is then only 0.42 /
+#: 0.83 from them in the env's weighted norm — the climb target would start inside its own
+#: success radius (0.5). 45.5° and 41.0° are +2.18° / −2.32° from level: the start lies 1.35 /
+#: 1.43 from the target (about 3 success radii, like the hawkmoth altitude task's 2 cm = 2.0),
+#: the mean climb rate is +0.12 / −0.11 m/s, and the offset uses 73 % / 77 % of the ±3° amplitude
+#: authority, so the level cycle's amplitude is inside the action range of the target.
+AMPLITUDE_CYCLES = {"bird_climb": 45.5, "bird_descend": 41.0}
+
+
+def flier_of(name) -> str:
+    """The flier (``"hawkmoth"`` or ``"bird"``) a cycle name belongs to."""
+    _check_name(name)
+    return SHIPPED[name]
 
 
 def _check_name(name):
@@ -40,7 +58,7 @@ def _check_name(name):
 
 
 def _default_params(name):
-    if name == "hawkmoth":
+    if SHIPPED.get(name) == "hawkmoth":
         from flapenv.models.hawkmoth import HawkmothParams
 
         return HawkmothParams()
@@ -63,7 +81,7 @@ def trim_key(name: str, params, inputs: Optional[dict] = None) -> dict:
     ``inputs["A_sx"]`` whatever ``params`` says.
     """
     rec = params_record(params) if not isinstance(params, dict) else json.loads(json.dumps(params))
-    if name == "bird" and inputs is not None:
+    if SHIPPED.get(name, name) == "bird" and inputs is not None:
         rec["gait"]["shoulder_z"]["amplitude"] = float(inputs["A_sx"])
     return rec
 
@@ -80,6 +98,11 @@ def mismatch(name, trim: TrimCycle, params, *, check_grid: bool = True) -> Optio
         return "solved for other parameters: " + "; ".join(diff[:6]) + (" …" if len(diff) > 6 else "")
     if check_grid and trim.n_nodes != GRID_STEPS[name]:
         return f"solved on a grid of {trim.n_nodes} steps, the environment steps on {GRID_STEPS[name]}"
+    if name in AMPLITUDE_CYCLES:  # the amplitude is this cycle's defining parameter, not an unknown
+        want_A = math.radians(AMPLITUDE_CYCLES[name])
+        if abs(float(trim.inputs["A_sx"]) - want_A) > 1e-12:
+            return (f"a cycle at A_sx = {math.degrees(float(trim.inputs['A_sx'])):.4g} deg, "
+                    f"{name} is the cycle at {AMPLITUDE_CYCLES[name]:g} deg")
     return None
 
 
@@ -117,6 +140,12 @@ def solve_trim(name: str, params=None) -> TrimCycle:
         from flapenv.analyses.hawkmoth import hover_trim_cycle
 
         return hover_trim_cycle(params, n_steps=GRID_STEPS["hawkmoth"])
+    if name in AMPLITUDE_CYCLES:
+        from flapenv.analyses.bird import bird_amplitude_cycle
+
+        # continuation from the level cycle of the same parameters (shipped, cached or solved)
+        level = trim_for("bird", params, verbose=False)
+        return bird_amplitude_cycle(AMPLITUDE_CYCLES[name], params, n_steps=GRID_STEPS[name], x_guess=level.x[0])
     from flapenv.analyses.bird import bird_trim_cycle
 
     return bird_trim_cycle(params, n_steps=GRID_STEPS["bird"])
@@ -179,11 +208,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m flapenv.analyses.trim",
                                  description="Show, re-solve or regenerate the shipped trim cycles.")
     ap.add_argument("--regenerate", action="store_true", help="re-solve and overwrite flapenv/data/*_trim.npz")
-    ap.add_argument("names", nargs="*", metavar="name", help="hawkmoth and/or bird (default: both)")
+    ap.add_argument("names", nargs="*", metavar="name", help=f"any of {', '.join(GRID_STEPS)} (default: all)")
     args = ap.parse_args(argv)
     bad = [n for n in args.names if n not in GRID_STEPS]
     if bad:
-        ap.error(f"unknown flier(s) {bad}; choose from {sorted(GRID_STEPS)}")
+        ap.error(f"unknown cycle(s) {bad}; choose from {sorted(GRID_STEPS)}")
     for name in args.names or list(GRID_STEPS):
         if args.regenerate:
             t0 = time.perf_counter()

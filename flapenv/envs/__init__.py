@@ -8,9 +8,13 @@ import importlib
 
 _LAZY = {
     "FlierEnv": ".base", "FlierVectorEnv": ".base",
-    "DiscreteGust": ".disturbances", "Turbulence": ".disturbances",
+    "DiscreteGust": ".disturbances", "GustSchedule": ".disturbances", "Turbulence": ".disturbances",
     "HawkmothHoverEnv": ".hawkmoth", "HawkmothHoverVectorEnv": ".hawkmoth",
+    "HawkmothAltitudeEnv": ".hawkmoth", "HawkmothAltitudeVectorEnv": ".hawkmoth",
+    "HawkmothGustsEnv": ".hawkmoth", "HawkmothGustsVectorEnv": ".hawkmoth",
     "BirdFlightEnv": ".bird", "BirdFlightVectorEnv": ".bird",
+    "BirdClimbEnv": ".bird", "BirdClimbVectorEnv": ".bird",
+    "BirdGustsEnv": ".bird", "BirdGustsVectorEnv": ".bird",
 }
 
 __all__ = list(_LAZY)

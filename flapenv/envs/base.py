@@ -12,7 +12,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .core import SUCCESS_RADIUS, EnvConfig, FlierCore, FlierTask, parse_perturbation, parse_size
-from .disturbances import DiscreteGust, Turbulence
+from .disturbances import DiscreteGust, GustSchedule, Turbulence
 from .realism import parse_realism
 
 __all__ = ["FlierEnv", "FlierVectorEnv", "make_config", "INFO_DOC", "COMMON_ARGS_DOC"]
@@ -50,7 +50,8 @@ INFO_DOC = """
 
 
 def make_config(task: FlierTask, *, decisions_per_wingbeat, perturbation,
-                perturbation_direction, gust, turbulence, randomize, realism=None) -> EnvConfig:
+                perturbation_direction, gust, turbulence, randomize, realism=None,
+                gust_schedule=None) -> EnvConfig:
     if isinstance(decisions_per_wingbeat, bool) or not isinstance(decisions_per_wingbeat, (int, np.integer)) \
             or decisions_per_wingbeat < 1:
         raise ValueError(f"decisions_per_wingbeat must be an integer >= 1, got {decisions_per_wingbeat!r}")
@@ -58,12 +59,15 @@ def make_config(task: FlierTask, *, decisions_per_wingbeat, perturbation,
     direction = parse_perturbation(perturbation_direction, task.n_state)
     gust = _disturbance("gust", gust, DiscreteGust)
     turbulence = _disturbance("turbulence", turbulence, Turbulence)
-    if gust is not None and (1 if gust.direction == "vertical" else 0) not in task.wind_components:
-        raise ValueError(f"the {task.name} model does not feel {gust.direction} wind: allowed gust directions are "
-                         + ", ".join(("horizontal", "vertical")[c] for c in task.wind_components))
+    gust_schedule = _disturbance("gust_schedule", gust_schedule, GustSchedule)
+    for name, g in (("gust", gust), ("gust_schedule", gust_schedule)):
+        if g is not None and (1 if g.direction == "vertical" else 0) not in task.wind_components:
+            raise ValueError(f"{name}: the {task.name} model does not feel {g.direction} wind: allowed directions are "
+                             + ", ".join(("horizontal", "vertical")[c] for c in task.wind_components))
     randomize = task.check_randomize(randomize)
     realism = parse_realism(realism, task.state_names)
-    return EnvConfig(int(decisions_per_wingbeat), pert, direction, gust, turbulence, randomize, realism)
+    return EnvConfig(int(decisions_per_wingbeat), pert, direction, gust, turbulence, randomize, realism,
+                     gust_schedule)
 
 
 def _disturbance(name, value, cls):

@@ -1,5 +1,7 @@
 """``flapenv/BirdFlight-v0``: the longitudinal flapping bird around its Floquet-verified
-level-flight limit cycle."""
+level-flight limit cycle; ``flapenv/BirdClimb-v0``: the transition from level flight to a
+climbing (or descending) cycle of the amplitude family; ``flapenv/BirdGusts-v0``: level flight
+under a seeded schedule of gusts."""
 
 from __future__ import annotations
 
@@ -11,8 +13,10 @@ from ..models.bird import BirdFlier, BirdParams
 from ..trim import TrimCycle
 from .base import COMMON_ARGS_DOC, INFO_DOC, FlierEnv, FlierVectorEnv, make_config
 from .core import FlierTask, Randomizable, resolve_trim
+from .disturbances import GustSchedule
 
-__all__ = ["BirdTask", "BirdFlightEnv", "BirdFlightVectorEnv"]
+__all__ = ["BirdTask", "BirdClimbTask", "BirdGustsTask", "BirdFlightEnv", "BirdFlightVectorEnv", "BirdClimbEnv",
+           "BirdClimbVectorEnv", "BirdGustsEnv", "BirdGustsVectorEnv", "CLIMB_TARGETS", "GUSTS_DEFAULT"]
 
 
 class BirdTask(FlierTask):
@@ -43,6 +47,8 @@ class BirdTask(FlierTask):
     envelope = np.array([5.0, 5.0, 5.0, 0.5])
     reward_weights = np.array([1.0, 1.0, 0.5, 1.0])
 
+    cycle = "bird"  # the reference cycle's name (flapenv.trim.SHIPPED)
+
     def __init__(self, params: Optional[BirdParams] = None, trim: Optional[TrimCycle] = None,
                  amplitude_range_deg: float = 3.0, root_range_m: float = 0.01):
         if params is not None and not isinstance(params, BirdParams):
@@ -53,7 +59,7 @@ class BirdTask(FlierTask):
             if not (np.isfinite(v) and 0 < v <= hi):
                 raise ValueError(f"{name} must be in (0, {hi}], got {v}")
         self.flier = BirdFlier(params)
-        self.trim = resolve_trim("bird", self.flier.params, trim)
+        self.trim = resolve_trim(self.cycle, self.flier.params, trim)
         self.flier.set_grid(self.trim.t[0], self.trim.n_nodes)  # shape tables keyed by grid index
         self.u_trim = np.array([self.trim.inputs["A_sx"], self.trim.inputs["r_sh_z"]], dtype=float)
         self.action_scale = np.array([np.radians(float(amplitude_range_deg)), float(root_range_m)])
@@ -89,6 +95,52 @@ class BirdTask(FlierTask):
         head = np.array([[0.24, 0.0], [0.34, 0.02], [0.46, -0.06]])  # neck and the ibis' long bill
         head = np.stack([c * head[:, 0] - s * head[:, 1], s * head[:, 0] + c * head[:, 1]], -1)
         return [(body, "body"), (head, "body_open"), (to_view(geo.leading_edge), "wing"), (to_view(geo.trailing_edge), "feather")]
+
+
+#: ``target`` of ``flapenv/BirdClimb-v0`` -> the shipped cycle it regulates to
+#: (:data:`flapenv.analyses.trim.AMPLITUDE_CYCLES`: A_sx = 45.5° climbs at +0.12 m/s, 41.0°
+#: descends at −0.11 m/s; why these amplitudes is written there).
+CLIMB_TARGETS = {"climb": "bird_climb", "descend": "bird_descend"}
+
+
+class BirdClimbTask(BirdTask):
+    """Transition from level flight to a climbing or descending cycle of the amplitude family.
+
+    The reference is the target cycle (``target``: :data:`CLIMB_TARGETS`) and the action is
+    centred on *its* inputs (zero action = the target amplitude); episodes start on the level
+    cycle, whose amplitude must lie inside the action range — checked: the offset
+    (+2.18° / −2.32°) must not exceed ``amplitude_range_deg`` (±3° by default: 73 % / 77 % of it).
+    """
+
+    name = "BirdClimb"
+
+    def __init__(self, params: Optional[BirdParams] = None, trim: Optional[TrimCycle] = None,
+                 amplitude_range_deg: float = 3.0, root_range_m: float = 0.01, target: str = "climb"):
+        if not isinstance(target, str) or target not in CLIMB_TARGETS:
+            raise ValueError(f"target must be one of {tuple(CLIMB_TARGETS)}, got {target!r}")
+        self.cycle = CLIMB_TARGETS[target]
+        self.target = target
+        # trim: the level cycle to start on (as for BirdFlight); the target is shipped or solved
+        super().__init__(params, None, amplitude_range_deg, root_range_m)
+        self.start_trim = resolve_trim("bird", self.flier.params, trim)
+        offset = float(np.degrees(self.start_trim.inputs["A_sx"] - self.trim.inputs["A_sx"]))
+        if abs(offset) > float(amplitude_range_deg):
+            raise ValueError(f"amplitude_range_deg must cover the level cycle's amplitude offset from the {target} "
+                             f"cycle ({offset:+.2f} deg), got {amplitude_range_deg}")
+        self.amplitude_offset_deg = offset
+
+
+class BirdGustsTask(BirdTask):
+    """Level flight under a schedule of gusts (the gusts are the env's configuration)."""
+
+    name = "BirdGusts"
+
+
+#: The gust schedule of ``flapenv/BirdGusts-v0``: four vertical 1 − cos gusts of 1–2 m/s (up or
+#: down) over 2 wingbeats (0.5 s) each, one per 2 s window, all over by 8 s of the 10 s episode
+#: (8 wingbeats to settle). 2 m/s is the evaluator's single bird gust (about 10 % of the 19 m/s
+#: airspeed).
+GUSTS_DEFAULT = GustSchedule(count=4, amplitude_range=(1.0, 2.0), duration=0.5, spacing=2.0, first=0.0)
 
 
 _COMMON_DOC = """
@@ -144,7 +196,8 @@ _COMMON_DOC = """
     ## Arguments
     ``decisions_per_wingbeat=2`` (must divide 160), ``perturbation=0.5``,
     ``perturbation_direction="random"``, ``gust=None`` (vertical or horizontal 1 − cos gust),
-    ``turbulence=None`` (both components), ``randomize={}`` (``{"mass": 0.1, "inertia": 0.1,
+    ``gust_schedule={gust_schedule}`` (several gusts per episode: a dict or a
+    :class:`~flapenv.envs.disturbances.GustSchedule`), ``turbulence=None`` (both components), ``randomize={}`` (``{"mass": 0.1, "inertia": 0.1,
     "root_offset": 0.005}``: relative ranges in [0, 0.5] for mass and pitch inertia, metres in
     [0, 0.02] for the shoulder position), ``amplitude_range_deg=3``, ``root_range_m=0.01``,
     ``params`` (:class:`~flapenv.models.bird.BirdParams`), ``trim`` (a
@@ -156,26 +209,96 @@ _COMMON_DOC = """
     "{common_args}", COMMON_ARGS_DOC.format(slow='×1, real time'))
 
 
+def _edit(doc, *pairs):
+    """``doc`` with each ``old`` paragraph replaced (each must be present: the manuals share text)."""
+    for old, new in pairs:
+        if old not in doc:
+            raise RuntimeError(f"manual text not found: {old[:60]!r}")
+        doc = doc.replace(old, new)
+    return doc
+
+
+_FLIGHT_DOC = _COMMON_DOC.replace("{gust_schedule}", "None")
+
+_CLIMB_DOC = _edit(
+    _COMMON_DOC.replace("{gust_schedule}", "None"),
+    ("""    wingbeats; shipped in ``flapenv/data/bird_trim.npz``).
+""", """    wingbeats; shipped in ``flapenv/data/bird_trim.npz``).
+
+    **Task: transition from level flight to a climb (or descent).** The reference is a cycle of
+    the paper's amplitude family (§4.2), solved by shooting at a fixed amplitude on the same grid
+    and verified by Floquet analysis like the level cycle: ``target="climb"`` (default) is
+    A_sx = 45.5°, climbing at +0.12 m/s (``flapenv/data/bird_climb_trim.npz``, μ = 1.396);
+    ``target="descend"`` is A_sx = 41.0°, descending at −0.11 m/s
+    (``flapenv/data/bird_descend_trim.npz``, μ = 1.413). An episode starts on the level cycle,
+    1.35 (climb) / 1.43 (descend) from the target in the reward's weighted norm (mostly forward
+    speed: the climb cycle flies 0.65 m/s faster, the descent 0.70 m/s slower), and succeeds if it ends within the success radius (0.5) of the
+    target. (The paper's 44° / 42° are only 0.42 / 0.83 from level: the climb would start inside
+    its own success radius; :data:`flapenv.analyses.trim.AMPLITUDE_CYCLES`.)
+"""),
+    ("""    | 0 | dA_sx: shoulder flapping amplitude | A_sx* ± 3° |""",
+     """    | 0 | dA_sx: shoulder flapping amplitude | A_sx,target ± 3° (level flight at −2.18° / +2.32°) |"""),
+    ("""    ``*`` = the trim cycle at the current phase: airspeed,""",
+     """    ``*`` = the **target** cycle at the current phase (the observation is the deviation from the
+    target; at the start on the level cycle about (−1.3, +0.3, 0, −0.05) for the climb): airspeed,"""),
+    ("""    weights ``(1, 1, 0.5, 1)``; 0 on the terminating step.""",
+     """    weights ``(1, 1, 0.5, 1)``, about the target cycle; 0 on the terminating step."""),
+    ("""    On the trim cycle at a random control-decision phase plus a perturbation of normalised size
+    ``perturbation`` (default 0.5) in a random direction or along the unstable/stable Floquet
+    eigenvectors transported to that phase;""",
+     """    On the **level-flight** cycle at a random control-decision phase plus a perturbation of
+    normalised size ``perturbation`` (default 0.5) in a random direction or along the
+    unstable/stable Floquet eigenvectors of the level cycle transported to that phase;"""),
+    ("""    *Terminated* when ``|δx| >""", """    *Terminated* when the deviation from the target ``|δx| >"""),
+    ("""    ``decisions_per_wingbeat=2`` (must divide 160),""",
+     """    ``target="climb"`` (or ``"descend"``), ``decisions_per_wingbeat=2`` (must divide 160),"""),
+    ("""``amplitude_range_deg=3``,""", """``amplitude_range_deg=3`` (must cover the level cycle's offset),"""),
+    ("""    ``params`` (:class:`~flapenv.models.bird.BirdParams`), ``trim`` (a
+    :class:`~flapenv.trim.TrimCycle` solved for ``params``),""",
+     """    ``params`` (:class:`~flapenv.models.bird.BirdParams`; the target cycle for other parameters
+    is solved once and cached), ``trim`` (the *level* :class:`~flapenv.trim.TrimCycle` solved for
+    ``params``, to start on),"""),
+)
+
+_GUSTS_DOC = _edit(
+    _COMMON_DOC.replace("{gust_schedule}", "GUSTS_DEFAULT"),
+    ("""    wingbeats; shipped in ``flapenv/data/bird_trim.npz``).
+""", """    wingbeats; shipped in ``flapenv/data/bird_trim.npz``).
+
+    **Task: level flight under a schedule of gusts.** Every episode brings four vertical 1 − cos
+    gusts (:data:`GUSTS_DEFAULT`, a :class:`~flapenv.envs.disturbances.GustSchedule`): each
+    1–2 m/s peak, up or down with equal probability, over 2 wingbeats (0.5 s), its onset drawn in
+    its own 2 s window (gusts never overlap), all over by 8 s of the 10 s episode, which leaves 8
+    wingbeats to settle before success is judged; drawn from the episode's seed. 2 m/s is about
+    10 % of the 19 m/s airspeed (the evaluator's single gust).
+"""),
+)
+
+
 def _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
-                     perturbation, perturbation_direction, gust, turbulence, randomize, realism=None):
-    task = BirdTask(params, trim, amplitude_range_deg, root_range_m)
+                     perturbation, perturbation_direction, gust, turbulence, randomize, realism=None,
+                     gust_schedule=None, task_cls=None, **task_kw):
+    task = (task_cls or BirdTask)(params, trim, amplitude_range_deg, root_range_m, **task_kw)
     cfg = make_config(task, decisions_per_wingbeat=decisions_per_wingbeat,
                       perturbation=perturbation, perturbation_direction=perturbation_direction,
-                      gust=gust, turbulence=turbulence, randomize=randomize, realism=realism)
+                      gust=gust, turbulence=turbulence, randomize=randomize, realism=realism,
+                      gust_schedule=gust_schedule)
     return task, cfg
 
 
 class BirdFlightEnv(FlierEnv):
-    __doc__ = "Flapping bird in level flight around its Floquet-verified limit cycle.\n" + _COMMON_DOC
+    __doc__ = "Flapping bird in level flight around its Floquet-verified limit cycle.\n" + _FLIGHT_DOC
     render_scale = 1.4
     render_slow_motion = 1.0  # 4 Hz flapping reads well in real time
 
     def __init__(self, render_mode=None, *, decisions_per_wingbeat=2, perturbation=0.5,
                  perturbation_direction="random", gust=None, turbulence=None, randomize=None,
                  amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None, realism=None,
+                 gust_schedule=None,
                  render_width=600, render_height=400, render_frames_per_decision=1, render_slow_motion=None):
         task, cfg = _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
-                                     perturbation, perturbation_direction, gust, turbulence, randomize, realism)
+                                     perturbation, perturbation_direction, gust, turbulence, randomize, realism,
+                                     gust_schedule)
         super().__init__(task, cfg, render_mode, render_width=render_width, render_height=render_height,
                          render_frames_per_decision=render_frames_per_decision,
                          render_slow_motion=render_slow_motion)
@@ -186,7 +309,72 @@ class BirdFlightVectorEnv(FlierVectorEnv):
 
     def __init__(self, num_envs=1, max_episode_steps=None, render_mode=None, *, decisions_per_wingbeat=2,
                  perturbation=0.5, perturbation_direction="random", gust=None, turbulence=None,
-                 randomize=None, amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None, realism=None):
+                 randomize=None, amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None, realism=None,
+                 gust_schedule=None):
         task, cfg = _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
-                                     perturbation, perturbation_direction, gust, turbulence, randomize, realism)
+                                     perturbation, perturbation_direction, gust, turbulence, randomize, realism,
+                                     gust_schedule)
+        super().__init__(task, cfg, num_envs, max_episode_steps, render_mode)
+
+
+class BirdClimbEnv(FlierEnv):
+    __doc__ = "Flapping bird changing from level flight to a climbing (or descending) limit cycle.\n" + _CLIMB_DOC
+    render_scale = 1.4
+    render_slow_motion = 1.0
+
+    def __init__(self, render_mode=None, *, target="climb", decisions_per_wingbeat=2, perturbation=0.5,
+                 perturbation_direction="random", gust=None, turbulence=None, randomize=None,
+                 amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None, realism=None,
+                 gust_schedule=None,
+                 render_width=600, render_height=400, render_frames_per_decision=1, render_slow_motion=None):
+        task, cfg = _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
+                                     perturbation, perturbation_direction, gust, turbulence, randomize, realism,
+                                     gust_schedule, task_cls=BirdClimbTask, target=target)
+        super().__init__(task, cfg, render_mode, render_width=render_width, render_height=render_height,
+                         render_frames_per_decision=render_frames_per_decision,
+                         render_slow_motion=render_slow_motion)
+
+
+class BirdClimbVectorEnv(FlierVectorEnv):
+    __doc__ = "Native vector version of :class:`BirdClimbEnv` (same arguments plus ``num_envs``).\n" \
+        + FlierVectorEnv.__doc__
+
+    def __init__(self, num_envs=1, max_episode_steps=None, render_mode=None, *, target="climb",
+                 decisions_per_wingbeat=2, perturbation=0.5, perturbation_direction="random", gust=None,
+                 turbulence=None, randomize=None, amplitude_range_deg=3.0, root_range_m=0.01, params=None,
+                 trim=None, realism=None, gust_schedule=None):
+        task, cfg = _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
+                                     perturbation, perturbation_direction, gust, turbulence, randomize, realism,
+                                     gust_schedule, task_cls=BirdClimbTask, target=target)
+        super().__init__(task, cfg, num_envs, max_episode_steps, render_mode)
+
+
+class BirdGustsEnv(FlierEnv):
+    __doc__ = "Flapping bird in level flight under a seeded schedule of gusts.\n" + _GUSTS_DOC
+    render_scale = 1.4
+    render_slow_motion = 1.0
+
+    def __init__(self, render_mode=None, *, gust_schedule=GUSTS_DEFAULT, decisions_per_wingbeat=2, perturbation=0.5,
+                 perturbation_direction="random", gust=None, turbulence=None, randomize=None,
+                 amplitude_range_deg=3.0, root_range_m=0.01, params=None, trim=None, realism=None,
+                 render_width=600, render_height=400, render_frames_per_decision=1, render_slow_motion=None):
+        task, cfg = _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
+                                     perturbation, perturbation_direction, gust, turbulence, randomize, realism,
+                                     gust_schedule, task_cls=BirdGustsTask)
+        super().__init__(task, cfg, render_mode, render_width=render_width, render_height=render_height,
+                         render_frames_per_decision=render_frames_per_decision,
+                         render_slow_motion=render_slow_motion)
+
+
+class BirdGustsVectorEnv(FlierVectorEnv):
+    __doc__ = "Native vector version of :class:`BirdGustsEnv` (same arguments plus ``num_envs``).\n" \
+        + FlierVectorEnv.__doc__
+
+    def __init__(self, num_envs=1, max_episode_steps=None, render_mode=None, *, gust_schedule=GUSTS_DEFAULT,
+                 decisions_per_wingbeat=2, perturbation=0.5, perturbation_direction="random", gust=None,
+                 turbulence=None, randomize=None, amplitude_range_deg=3.0, root_range_m=0.01, params=None,
+                 trim=None, realism=None):
+        task, cfg = _task_and_config(params, trim, amplitude_range_deg, root_range_m, decisions_per_wingbeat,
+                                     perturbation, perturbation_direction, gust, turbulence, randomize, realism,
+                                     gust_schedule, task_cls=BirdGustsTask)
         super().__init__(task, cfg, num_envs, max_episode_steps, render_mode)

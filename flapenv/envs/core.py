@@ -20,7 +20,7 @@ from scipy.special import ndtri
 from ..models.protocol import Flier
 from ..trim import TrimCycle
 from . import _kernels
-from .disturbances import DiscreteGust, Turbulence
+from .disturbances import DiscreteGust, GustSchedule, Turbulence
 from .realism import Realism, RealismState
 
 __all__ = ["FlierTask", "FlierCore", "EnvConfig", "Randomizable", "parse_perturbation", "RESET_OPTIONS", "SUCCESS_RADIUS"]
@@ -67,6 +67,10 @@ class FlierTask:
     envelope: np.ndarray  # (n,) |deviation| beyond which the episode terminates
     reward_weights: np.ndarray  # (n,)
     effort_weight: float = 0.05
+    #: the cycle an episode starts on, if not the reference ``trim`` (tasks beyond regulation:
+    #: start on hover / level flight, regulate to a shifted or climbing cycle); same grid as
+    #: ``trim``. The observation, reward, termination and success are always about ``trim``.
+    start_trim: Optional[TrimCycle] = None
     randomizable: dict = {}  # name -> Randomizable
     wind_components: tuple = (0, 1)  # wind components the model feels (0 forward, 1 down)
 
@@ -129,6 +133,7 @@ class EnvConfig:
     turbulence: Optional[Turbulence]
     randomize: dict
     realism: Realism = Realism()
+    gust_schedule: Optional[GustSchedule] = None
 
     DIRECTIONS = ("random", "unstable", "stable")
 
@@ -161,15 +166,16 @@ def parse_size(name, value):
 
 def resolve_trim(name: str, params, trim) -> TrimCycle:
     """The trim cycle an environment flies: ``trim`` if given (it must have been solved for
-    ``params``), else :func:`flapenv.analyses.trim.trim_for` (shipped, cached or solved)."""
-    from ..analyses.trim import mismatch, trim_for
+    ``params``), else :func:`flapenv.analyses.trim.trim_for` (shipped, cached or solved);
+    ``name`` is a cycle name of :data:`flapenv.trim.SHIPPED` (e.g. ``"bird_climb"``)."""
+    from ..analyses.trim import flier_of, mismatch, trim_for
 
     if trim is None:
         return trim_for(name, params)
     if not isinstance(trim, TrimCycle):
         raise TypeError(f"trim must be a TrimCycle or None, got {type(trim).__name__}")
-    if trim.name != name:
-        raise ValueError(f"trim is a {trim.name!r} cycle, this environment flies the {name}")
+    if trim.name != flier_of(name):
+        raise ValueError(f"trim is a {trim.name!r} cycle, this environment flies the {flier_of(name)}")
     why = mismatch(name, trim, params, check_grid=False)
     if why is not None:
         raise ValueError(f"trim does not fit the environment's parameters: {why}")
@@ -209,6 +215,20 @@ class FlierCore:
         self.P_inv = np.linalg.inv(P)
         self.unstable = np.abs(tr.multipliers) > 1.0
         self.stable = ~self.unstable & (np.abs(tr.multipliers) < 1 - 1e-6)
+        # where episodes start: the reference cycle, or the task's start cycle (perturbation
+        # directions "unstable"/"stable" then from the start cycle's own Floquet basis)
+        st = task.start_trim
+        if st is None:
+            self.x_start, self.P_start = self.x_ref, P
+            self.unstable_start, self.stable_start = self.unstable, self.stable
+        else:
+            if st.n_nodes != nodes or st.period != tr.period or not np.array_equal(st.t, tr.t) \
+                    or st.x.shape != tr.x.shape:
+                raise ValueError("the start cycle must share the reference cycle's grid (period, nodes, times)")
+            self.x_start = np.ascontiguousarray(st.x[:-1])
+            self.P_start = st.floquet_basis()[:-1]
+            self.unstable_start = np.abs(st.multipliers) > 1.0
+            self.stable_start = ~self.unstable_start & (np.abs(st.multipliers) < 1 - 1e-6)
         self.scale = np.asarray(task.state_scale, float)
         self.env_bound = np.asarray(task.envelope, float)
         self.obs_bound = self.env_bound / self.scale
@@ -226,6 +246,9 @@ class FlierCore:
         self.a_prev = np.zeros((N, n_a))
         self.t_episode = np.zeros(N)
         self.gust_start = np.zeros(N)
+        gs = cfg.gust_schedule
+        self.sched_start = np.zeros((N, gs.count if gs is not None else 0))  # onsets [s] of a gust schedule
+        self.sched_amp = np.zeros_like(self.sched_start)  # their signed peak speeds [m/s]
         self.turb = np.zeros((N, 2))
         self.mass_scale = np.ones(N)
         self.inertia_scale = np.ones(N)
@@ -309,7 +332,10 @@ class FlierCore:
         rand = opt["randomize"]
         names = [name for name, _ in self._rand]
         width = 2 + n + 1 + 2 + len(names)
-        U = np.stack([r.random(width) for r in rngs])  # (B, width)
+        gs = self.cfg.gust_schedule
+        # a gust schedule's draws come last, so the other draws are those of an env without one
+        w_sched = gs.n_uniforms if gs is not None else 0
+        U = np.stack([r.random(width + w_sched) for r in rngs])  # (B, width + w_sched)
         if opt["phase"] is None:
             j = np.minimum((U[:, 0] * D).astype(np.int64), D - 1)
         else:
@@ -321,24 +347,26 @@ class FlierCore:
         elif direction == "random":
             d = ndtri(np.clip(U[:, 2:2 + n], 1e-300, 1.0)) * self.scale
         else:
-            modes = np.flatnonzero(self.unstable if direction == "unstable" else self.stable)
+            modes = np.flatnonzero(self.unstable_start if direction == "unstable" else self.stable_start)
             if modes.size == 0:
                 raise ValueError(f"the trim cycle has no {direction} Floquet mode")
             mi = modes[np.minimum((U[:, 1] * modes.size).astype(np.int64), modes.size - 1)]
             psi = 2 * np.pi * U[:, 2]
-            vec = self.P[k, :, mi]  # (B, n)
+            vec = self.P_start[k, :, mi]  # (B, n)
             d = np.real(vec * np.exp(1j * psi)[:, None])
         nrm = np.linalg.norm(d / self.scale, axis=1)
         fac = np.divide(opt["size"], nrm, out=np.zeros_like(nrm), where=nrm > 0)
         self.k[idx] = k
         self.beat[idx] = 0
-        self.x[idx] = self.x_ref[k] + d * fac[:, None]
+        self.x[idx] = self.x_start[k] + d * fac[:, None]
         self.a_prev[idx] = 0.0
         self.t_episode[idx] = 0.0
         g = self.cfg.gust
         if g is not None:
             self.gust_start[idx] = g.start if g.start is not None else \
                 g.start_range[0] + (g.start_range[1] - g.start_range[0]) * U[:, 2 + n]
+        if gs is not None:
+            self.sched_start[idx], self.sched_amp[idx] = gs.draw(U[:, width:])
         tb = self.cfg.turbulence
         if tb is not None:
             self.turb[idx] = ndtri(np.clip(U[:, 3 + n:5 + n], 1e-300, 1.0)) * np.asarray(tb.sigma)
@@ -366,13 +394,15 @@ class FlierCore:
     # -- step -----------------------------------------------------------------------------------
     def _wind(self):
         """(N, m, 2) wind at each RK4 step's midpoint of the coming decision, or None."""
-        g, tb = self.cfg.gust, self.cfg.turbulence
-        if g is None and tb is None:
+        g, tb, gs = self.cfg.gust, self.cfg.turbulence, self.cfg.gust_schedule
+        if g is None and tb is None and gs is None:
             return None
         w = np.zeros((self.n, self.m, 2))
+        ts = self.t_episode[:, None] + (np.arange(self.m) + 0.5) * self.h
         if g is not None:
-            ts = self.t_episode[:, None] + (np.arange(self.m) + 0.5) * self.h
             w += g.wind(ts, self.gust_start[:, None])
+        if gs is not None:
+            w += gs.wind(ts, self.sched_start, self.sched_amp)
         if tb is not None:
             w += self.turb[:, None, :]
         return w * self.wind_mask
