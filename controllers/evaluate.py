@@ -167,6 +167,34 @@ POOLED = {"success_rate": "success_rate_ci95", "mean_time_in_envelope_s": "mean_
           "mean_cost": "mean_cost_ci95", "mean_effort": "mean_effort_ci95", "terminated_rate": "terminated_rate_ci95"}
 
 
+#: constraint metrics kept per scenario (the JSON and the summary table)
+CONSTRAINT_KEYS = ("violation_rate", "mean_worst_margin", "min_worst_margin")
+
+
+def summary_table(data, scenarios=None):
+    """The compact Markdown table of a saved evaluation (``--json`` output): per env and
+    controller, success, mean cost and violation rate in each scenario (README's table)."""
+    res = data["results"]
+    scen = list(scenarios or SCENARIOS)
+    head = " / ".join(sc.replace("_perturbation", "") for sc in scen)
+    names = {"averaged_lqi": "averaged LQI", "floquet_lqi": "Floquet LQI", "mpc": "MPC"}
+    lines = [f"| env | controller | success {head} | mean cost {head} | violation rate {head} |",
+             "|---|---|---|---|---|"]
+    alias = {v: k for k, v in ALIASES.items()}
+
+    def cell(d, key, fmt):
+        return "—" if d is None or d.get(key) is None else format(d[key], fmt)
+
+    for env_id, rows in res.items():
+        for key, r in rows.items():
+            per = [r if sc == "nominal" else r.get(sc) for sc in scen]
+            succ = " / ".join("—" if d is None else f"{100 * d['success_rate']:.0f}" for d in per) + " %"
+            lines.append(f"| {alias.get(env_id, env_id)} | {names.get(key, key.replace('_', ' '))} | {succ} | "
+                         f"{' / '.join(cell(d, 'mean_cost', '.3g') for d in per)} | "
+                         f"{' / '.join(cell(d, 'violation_rate', '.3f') for d in per)} |")
+    return "\n".join(lines) + "\n"
+
+
 def pool_runs(results):
     """Pool the :func:`evaluate_controller` results of several training runs (seeds) of one
     agent: each metric's mean over the runs with a t interval over the runs (``<metric>_ci95``;
@@ -399,7 +427,16 @@ def main(argv=None):
     ap.add_argument("--figures", type=Path, default=None)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS))
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--summary", type=Path, metavar="JSON",
+                    help="only print the compact table (success, cost, violation rate per scenario) of a saved --json")
     args = ap.parse_args(argv)
+    if args.summary is not None:
+        try:
+            data = json.loads(args.summary.read_text())
+        except (OSError, ValueError) as exc:
+            ap.error(f"--summary {args.summary}: {exc}")
+        print(summary_table(data))
+        return 0
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
     env_ids = [ALIASES[a] for a in args.env]
@@ -485,7 +522,7 @@ def main(argv=None):
                     res_env[key].update({k: v for k, v in r.items() if k != "dt"})
                     res_env[key]["_trajectory"] = trajs[0]
                 else:
-                    res_env[key][sc] = {k: r[k] for k in (*POOLED, *POOLED.values()) if k in r}
+                    res_env[key][sc] = {k: r[k] for k in (*POOLED, *POOLED.values(), *CONSTRAINT_KEYS) if k in r}
                 name = label if len(pols) == 1 else f"{label} ({len(pols)} runs)"
                 lines.append((env_id, name, sc, r))
         results[env_id] = res_env
