@@ -291,3 +291,15 @@ def test_evaluator_reports_constraint_violations_and_margins():
     calm = evaluate_controller(ZeroPolicy(2), flapenv.HAWKMOTH_ID, n_episodes=4, seed=0, max_episode_steps=4,
                                env_kwargs={"perturbation": 0.0})
     assert calm["violation_rate"] == 0 and 0.9 < calm["min_worst_margin"] <= 1.0
+
+
+def test_summary_table_of_a_saved_evaluation():
+    from controllers.evaluate import summary_table
+
+    r = {"success_rate": 1.0, "mean_cost": 1.7234, "violation_rate": 0.0,
+         "gust": {"success_rate": 0.4, "mean_cost": 240.0, "violation_rate": 0.006}}
+    data = {"results": {"flapenv/HawkmothHover-v0": {"Floquet_LQR": r, "mpc": dict(r, gust=None)}}}
+    t = summary_table(data, ["nominal", "gust"]).splitlines()
+    assert t[0].startswith("| env | controller | success nominal / gust |")
+    assert t[2] == "| hawkmoth | Floquet LQR | 100 / 40 % | 1.72 / 240 | 0.000 / 0.006 |"
+    assert t[3] == "| hawkmoth | MPC | 100 / — % | 1.72 / — | 0.000 / — |"
