@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from analysis import direct_average, linearize, trim
+from analysis import linearize, trim
 
 __all__ = ["AveragedModel", "hawkmoth_averaged", "bird_averaged", "AveragedSetting", "AVERAGED_DLQR_SETTINGS",
            "alias_of", "averaged_model", "averaged_design", "input_prediction_error", "averaged_gain_sweep",

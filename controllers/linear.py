@@ -13,7 +13,6 @@ the environments' normalised observations and actions.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional
 
 import control
 import numpy as np

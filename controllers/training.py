@@ -77,10 +77,9 @@ import sys
 import time
 from pathlib import Path
 
-import flapenv
 from controllers.rl import ALGOS, strict_json  # ALGOS: ("ppo", "sac", "td3")
 
-from controllers.evaluate import ALIASES  # noqa: E402  (hawkmoth, bird and the tasks beyond regulation)
+from controllers.evaluate import ALIASES  # hawkmoth, bird and the tasks beyond regulation
 RUNS = Path("runs")  # where runs without --out go
 #: files whose presence means a directory holds a run
 RUN_FILES = ("model.zip", "vecnormalize.pkl", "best_model.zip", "best_vecnormalize.pkl", "replay_buffer.pkl",

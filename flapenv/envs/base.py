@@ -49,6 +49,16 @@ INFO_DOC = """
 """
 
 
+def edit_manual(doc, *pairs):
+    """``doc`` with each ``old`` paragraph replaced (each must be present: the task manuals are
+    the regulation env's with some paragraphs changed, so a reworded source fails loudly)."""
+    for old, new in pairs:
+        if old not in doc:
+            raise RuntimeError(f"manual text not found: {old[:60]!r}")
+        doc = doc.replace(old, new)
+    return doc
+
+
 def make_config(task: FlierTask, *, decisions_per_wingbeat, perturbation,
                 perturbation_direction, gust, turbulence, randomize, realism=None,
                 gust_schedule=None) -> EnvConfig:

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..models.bird import BirdFlier, BirdParams
 from ..trim import TrimCycle
-from .base import COMMON_ARGS_DOC, INFO_DOC, FlierEnv, FlierVectorEnv, make_config
+from .base import COMMON_ARGS_DOC, INFO_DOC, FlierEnv, FlierVectorEnv, edit_manual, make_config
 from .core import FlierTask, Randomizable, resolve_trim
 from .disturbances import GustSchedule
 
@@ -209,18 +209,9 @@ _COMMON_DOC = """
     "{common_args}", COMMON_ARGS_DOC.format(slow='×1, real time'))
 
 
-def _edit(doc, *pairs):
-    """``doc`` with each ``old`` paragraph replaced (each must be present: the manuals share text)."""
-    for old, new in pairs:
-        if old not in doc:
-            raise RuntimeError(f"manual text not found: {old[:60]!r}")
-        doc = doc.replace(old, new)
-    return doc
-
-
 _FLIGHT_DOC = _COMMON_DOC.replace("{gust_schedule}", "None")
 
-_CLIMB_DOC = _edit(
+_CLIMB_DOC = edit_manual(
     _COMMON_DOC.replace("{gust_schedule}", "None"),
     ("""    wingbeats; shipped in ``flapenv/data/bird_trim.npz``).
 """, """    wingbeats; shipped in ``flapenv/data/bird_trim.npz``).
@@ -260,7 +251,7 @@ _CLIMB_DOC = _edit(
     ``params``, to start on),"""),
 )
 
-_GUSTS_DOC = _edit(
+_GUSTS_DOC = edit_manual(
     _COMMON_DOC.replace("{gust_schedule}", "GUSTS_DEFAULT"),
     ("""    wingbeats; shipped in ``flapenv/data/bird_trim.npz``).
 """, """    wingbeats; shipped in ``flapenv/data/bird_trim.npz``).

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..models import hawkmoth as hm
 from ..trim import TrimCycle
-from .base import COMMON_ARGS_DOC, INFO_DOC, FlierEnv, FlierVectorEnv, make_config
+from .base import COMMON_ARGS_DOC, INFO_DOC, FlierEnv, FlierVectorEnv, edit_manual, make_config
 from .core import FlierTask, Randomizable, resolve_trim
 from .disturbances import GustSchedule
 
@@ -235,18 +235,9 @@ def _task_and_config(params, trim, action_fraction, decisions_per_wingbeat, pert
                    realism, gust_schedule)
 
 
-def _edit(doc, *pairs):
-    """``doc`` with each ``old`` paragraph replaced (each must be present: the manuals share text)."""
-    for old, new in pairs:
-        if old not in doc:
-            raise RuntimeError(f"manual text not found: {old[:60]!r}")
-        doc = doc.replace(old, new)
-    return doc
-
-
 _HOVER_DOC = _COMMON_DOC.replace("{gust_schedule}", "None")
 
-_ALTITUDE_DOC = _edit(
+_ALTITUDE_DOC = edit_manual(
     _COMMON_DOC.replace("{gust_schedule}", "None"),
     ("""    per wingbeat; shipped in ``flapenv/data/hawkmoth_trim.npz``).
 """, """    per wingbeat; shipped in ``flapenv/data/hawkmoth_trim.npz``).
@@ -284,7 +275,7 @@ _ALTITUDE_DOC = _edit(
     env), """ + COMMON_ARGS_DOC.format(slow='×10: a 38 ms wingbeat lasts 0.38 s on screen')),
 )
 
-_GUSTS_DOC = _edit(
+_GUSTS_DOC = edit_manual(
     _COMMON_DOC.replace("{gust_schedule}", "GUSTS_DEFAULT"),
     ("""    per wingbeat; shipped in ``flapenv/data/hawkmoth_trim.npz``).
 """, """    per wingbeat; shipped in ``flapenv/data/hawkmoth_trim.npz``).
