@@ -570,9 +570,10 @@ def run_sweep(spec: SweepSpec | None = None, out=None, *, resume=False, address=
         tune_config = tune.TuneConfig(
             metric="objective", mode="max", num_samples=num_samples,
             search_alg=OptunaSearch(seed=search_seed), max_concurrent_trials=max_concurrent,
-            # ASHA ends a trial that reaches max_t: one step past the budget lets the survivors
-            # through to their final evaluation
-            scheduler=ASHAScheduler(time_attr="timesteps", max_t=budget + 1, grace_period=freq, reduction_factor=3),
+            # ASHA ends any trial that reaches max_t, and SB3 overshoots the budget by up to a
+            # rollout: max_t well past it, so that ASHA stops trials only at its rungs and the
+            # survivors reach their final evaluation
+            scheduler=ASHAScheduler(time_attr="timesteps", max_t=10 * budget, grace_period=freq, reduction_factor=3),
             reuse_actors=False, trial_name_creator=_trial_name, trial_dirname_creator=_trial_name)
         total = num_samples
     else:
