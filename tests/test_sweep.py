@@ -257,3 +257,48 @@ def test_config_file_errors_name_the_problem(tmp_path, capsys):
         with pytest.raises(SystemExit) as ex:
             sweep.main(["--config", str(tmp_path / "c.toml")])
         assert ex.value.code == 2 and match in capsys.readouterr().err
+
+
+def test_address_joins_a_running_cluster(tmp_path):
+    """``--address`` runs the sweep on a cluster started with Ray's own ``ray start --head`` (here
+    a one-CPU head on this machine: the sweep must report the cluster's CPUs, not this machine's).
+    ``--block`` keeps the head's processes children of the command, so that stopping it stops
+    this head only (``ray stop`` would also end the other tests' local instance)."""
+    import socket
+
+    ray_cli = Path(sys.executable).parent / "ray"
+    if not ray_cli.exists():
+        pytest.skip("the ray command is not installed next to this Python")
+    with socket.socket() as s:  # a free port for the head's GCS (a local instance may hold 6379)
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
+    marker = Path("/tmp/ray/ray_current_cluster")
+    before = marker.read_text() if marker.exists() else None
+    head = subprocess.Popen([str(ray_cli), "start", "--head", f"--port={port}", "--num-cpus=1", "--block",
+                             "--include-dashboard=false", "--disable-usage-stats"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    try:
+        t0 = time.monotonic()
+        while True:  # the head is up once its GCS port accepts connections
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            assert head.poll() is None and time.monotonic() - t0 < 60, "ray start --head did not come up"
+            time.sleep(0.5)
+        out = tmp_path / "cluster"
+        run = subprocess.run([sys.executable, "-m", "controllers.sweep", "--address", f"127.0.0.1:{port}",
+                              "--env", "hawkmoth", "--method", "open_loop", "--seeds", "0", "--eval-episodes", "4",
+                              "--out", str(out), "--reps", "200"],
+                             cwd=ROOT, capture_output=True, text=True, env=env, timeout=180)
+        assert run.returncode == 0, run.stdout + run.stderr
+        assert "sweep: 1 trials on Ray (1 CPUs" in run.stdout
+        assert len(json.loads((out / "trials.json").read_text())["trials"]) == 1
+    finally:
+        head.send_signal(signal.SIGTERM)
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            head.kill()
+        if marker.exists() and marker.read_text() != before:  # ray start's pointer to this (now gone) head
+            marker.unlink()
