@@ -14,7 +14,7 @@ Examples::
     python -m controllers.evaluate                       # everything; agents: runs/<env>__<algo>/latest
     python -m controllers.evaluate --env hawkmoth --controllers agents --no-multipliers \\
         --agent runs/hawkmoth__sac/latest --agent runs/hawkmoth__td3__s0__20250101-120000
-    python -m controllers.evaluate --agent runs/hawkmoth__sac__s0__* --controllers agents   # seeds pooled
+    python -m controllers.evaluate --agent 'runs/hawkmoth__sac__s*' --controllers agents   # seeds pooled
     python -m controllers.evaluate --agent mypkg.policies:make_policy       # factory(env_id) -> predict()
 
 Scenarios (:data:`SCENARIOS`): nominal, one 1 − cos gust, ±10 % parameters, and a large start (4
@@ -198,7 +198,8 @@ def summary_table(data, scenarios=None):
 def pool_runs(results):
     """Pool the :func:`evaluate_controller` results of several training runs (seeds) of one
     agent: each metric's mean over the runs with a t interval over the runs (``<metric>_ci95``;
-    the success rate's interval clipped to [0, 1]), and ``runs`` = their number."""
+    the success rate's interval clipped to [0, 1]), the constraint metrics (mean violation rate and
+    worst margin over the runs, the smallest minimum margin), and ``runs`` = their number."""
     if len(results) == 1:
         return dict(results[0], runs=1)
     out = {"runs": len(results), "episodes": results[0]["episodes"], "episode_s": results[0]["episode_s"]}
@@ -211,6 +212,11 @@ def pool_runs(results):
         out[ci] = (lo, hi)
     fd = [r["mean_final_deviation"] for r in results if np.isfinite(r["mean_final_deviation"])]
     out["mean_final_deviation"] = float(np.mean(fd)) if fd else float("nan")
+    # constraints (when every run has them): the violation rate and mean worst margin averaged
+    # over the runs, the minimum margin the worst of them
+    for k, agg in (("violation_rate", np.mean), ("mean_worst_margin", np.mean), ("min_worst_margin", np.min)):
+        if all(k in r for r in results):
+            out[k] = float(agg([r[k] for r in results]))
     return out
 
 
@@ -357,6 +363,21 @@ def load_agent(spec, env_ids):
     return [(env_id, pol.name, pol)]
 
 
+def _expand_agents(specs):
+    """``--agent`` values with shell-style patterns (``'runs/hawkmoth__ppo__s*'``, quoted so that
+    the shell leaves them) expanded to the matching paths, sorted; a spec that names an existing
+    path, or matches nothing, is kept as it is (and refused later if it is not an agent)."""
+    import glob
+    from pathlib import Path
+
+    out = []
+    for spec in specs:
+        label, eq, target = spec.rpartition("=") if "=" in spec and not Path(spec).exists() else ("", "", spec)
+        matches = sorted(glob.glob(target)) if glob.has_magic(target) and not Path(target).exists() else []
+        out += [f"{label}{eq}{m}" for m in matches] or [spec]
+    return out
+
+
 def _spaces(env_id):
     env = gym.make(env_id)
     try:
@@ -417,7 +438,8 @@ def main(argv=None):
                     help="which rows to run (default: all)")
     ap.add_argument("--agent", action="append", default=None, metavar="[LABEL=]RUN|MODEL.zip|module:factory",
                     help="an agent to evaluate (repeatable): a train.py run directory or latest pointer or an SB3 "
-                         "model .zip of any algorithm (its VecNormalize statistics required), or module:factory "
+                         "model .zip of any algorithm (its VecNormalize statistics required; a quoted pattern such as "
+                         "'runs/hawkmoth__ppo__s*' adds every match), or module:factory "
                          "returning a predict()-policy; runs of one algorithm on one env are pooled over seeds. "
                          "Default: <runs>/<env>__<algo>/latest for ppo, sac, td3")
     ap.add_argument("--runs", "--ppo-dir", dest="runs", type=Path, default=Path("runs"),
@@ -444,7 +466,7 @@ def main(argv=None):
     agents = {e: {} for e in env_ids}  # env_id -> label -> [policy per run]
     if "agents" in ctrl:  # before the (slow) designs: refuse a bad run at once
         if args.agent:
-            for spec in args.agent:
+            for spec in _expand_agents(args.agent):
                 try:
                     found = load_agent(spec, env_ids)
                 except (FileNotFoundError, ValueError, ImportError, AttributeError, TypeError) as exc:

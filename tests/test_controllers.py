@@ -214,8 +214,7 @@ def test_evaluate_command_pools_seeds_and_takes_a_policy_factory(saved_runs, tmp
     out = tmp_path / "ev.json"
     assert main(["--env", "hawkmoth", "--controllers", "agents", "--no-multipliers", "--episodes", "6",
                  "--scenarios", "nominal", "--no-progress", "--json", str(out),
-                 "--agent", str(saved_runs / "hawkmoth__ppo" / "latest"),
-                 "--agent", str(saved_runs / "hawkmoth__ppo__s1__20250101-000001"),
+                 "--agent", str(saved_runs / "hawkmoth__ppo__s*"),  # a pattern: the s0 and s1 runs
                  "--agent", "zero=my_policies:make"]) == 0
     text = capsys.readouterr().out
     assert "| PPO (2 runs) | nominal |" in text and "| zero | nominal | 0% [0%, 39%] |" in text
@@ -227,6 +226,7 @@ def test_evaluate_command_pools_seeds_and_takes_a_policy_factory(saved_runs, tmp
     assert ppo["success_rate"] == pytest.approx(np.mean(rates))
     lo, hi = ppo["mean_cost_ci95"]  # t interval over the two runs
     assert lo <= ppo["mean_cost"] <= hi
+    assert 0.0 <= ppo["violation_rate"] <= 1.0 and ppo["min_worst_margin"] <= ppo["mean_worst_margin"]
     with pytest.raises(SystemExit) as ex:
         main(["--env", "hawkmoth", "--controllers", "agents", "--agent", "no_such_module_xyz:make"])
     assert ex.value.code == 2 and "no_such_module_xyz" in capsys.readouterr().err
