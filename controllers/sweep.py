@@ -562,7 +562,7 @@ def run_sweep(spec: SweepSpec | None = None, out=None, *, resume=False, address=
         cfg = config_for(algo, env_id)
         budget = spec.timesteps or cfg.total_timesteps
         freq = spec.eval_freq or cfg.eval_freq
-        space = {k: v for k, v in SEARCH_SPACES[algo](tune).items()}
+        space = SEARCH_SPACES[algo](tune)
         const.update(timesteps=budget, eval_freq=freq)
         param_space = dict(const, env=env_id, method=algo, seed=spec.seeds[0], search=True,
                            overrides={**spec.overrides, algo: {**spec.overrides.get(algo, {}), **space}})
@@ -642,7 +642,7 @@ def _finish(out, spec, grid, wall, *, search=False, reps=10_000, ended=True):
                "scenarios": {sc: {k: m.get(f"{sc}/{k}") for k in METRICS} for sc in spec.scenarios},
                "curve": _curve(m, r.metrics_dataframe)}
         if search:  # ASHA stops the weak ones early: they have no final evaluation
-            rec["config"] = {k: v for k, v in cfg["overrides"].get(cfg["method"], {}).items()}
+            rec["config"] = dict(cfg["overrides"].get(cfg["method"], {}))
             rec["stopped_early"] = m.get("phase") != "final"
             if rec["stopped_early"]:
                 rec["scenarios"] = {sc: {k: None for k in METRICS} for sc in spec.scenarios}
