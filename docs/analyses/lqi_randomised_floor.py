@@ -1,4 +1,4 @@
-"""Why the hawkmoth's LQIs stop near 70 % success under ±10 % mass and inertia (issue 12).
+"""Why the hawkmoth's LQIs stop near 70 % success under ±10 % mass and inertia.
 
     python docs/analyses/lqi_randomised_floor.py        # a few seconds
 
