@@ -1,5 +1,5 @@
 """Averaging of periodically forced vector fields: direct averaging, variation-of-constants (VOC)
-pullback averaging, Lie brackets, trim and linearisation of averaged fields.
+pullback averaging and the Lie-bracket series of the averaged field.
 
 Two averaging routes are provided.
 
@@ -13,11 +13,13 @@ Two averaging routes are provided.
       F(x, s) = (Dφ^Y_s(x))⁻¹ Z(φ^Y_s(x)) = Σ_k s^k / k! · ad_Y^k Z(x),
 
   ``ad_Y Z = [Y, Z] = (∂Z/∂x) Y − (∂Y/∂x) Z``. Because ``u`` has zero mean, ``x`` and ``ξ`` have
-  the same average, and the averaged dynamics is ``F̄(x) = ⟨F(x, Φ(t))⟩_t`` (seed paper 001,
-  eqs. 17–22; spec hawkmoth-model §8). :func:`pullback_average` evaluates ``F̄`` exactly in
+  the same average, and the averaged dynamics is ``F̄(x) = ⟨F(x, Φ(t))⟩_t`` (Hassan & Taha
+  2019, eqs. 17–22). :func:`pullback_average` evaluates ``F̄`` exactly in
   ``s`` (the Y-flow and its Jacobian are integrated numerically); :func:`ad_brackets` and
   :func:`truncated_voc_average` give the paper's truncated series (its eq. 24) with symbolic,
   exact brackets.
+
+Equilibria and linearisations of the averaged fields are in :mod:`analysis.equilibria`.
 
 Conventions (DEVELOPERS.md): states ``x`` shaped ``(..., n)``; Jacobians ``J[..., i, j] =
 ∂f_i/∂x_j``; time-dependent fields ``f(t, x, p)``; control-affine fields ``Z(x, p)``, ``Y(x, p)``
@@ -27,14 +29,15 @@ and ``dYdx(x, p) -> (..., n, n)``; everything is batched over the leading axes o
 from __future__ import annotations
 
 import math
-import numbers
+import warnings
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Optional
+from typing import Callable, Mapping
 
 import numpy as np
-from scipy.optimize import OptimizeResult, least_squares
 
-from analysis.integrate import check_state, check_steps
+from . import equilibria
+from ._checks import check_callable, check_output, check_positive
+from .integrate import check_state, check_steps
 
 
 class _LazySympy:
@@ -63,38 +66,7 @@ __all__ = [
     "pullback_average",
     "two_harmonic_phi",
     "voc_average_two_harmonic",
-    "trim",
-    "linearize",
 ]
-
-
-# --------------------------------------------------------------------------------------------
-# small validators
-# --------------------------------------------------------------------------------------------
-
-
-def _check_callable(f, name):
-    if not callable(f):
-        raise TypeError(f"{name} must be callable, got {type(f).__name__}")
-    return f
-
-
-def _check_positive(v, name, integer=False):
-    if integer:
-        return check_steps(v, name)
-    if isinstance(v, bool) or not isinstance(v, numbers.Real):
-        raise TypeError(f"{name} must be a positive real number, got {v!r}")
-    v = float(v)
-    if not (np.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be finite and > 0, got {v}")
-    return v
-
-
-def _check_output(val, expected_shape, name):
-    val = np.asarray(val, dtype=float)
-    if val.shape != tuple(expected_shape):
-        raise ValueError(f"{name} returned shape {val.shape}, expected {tuple(expected_shape)}")
-    return val
 
 
 # --------------------------------------------------------------------------------------------
@@ -127,13 +99,13 @@ def direct_average(f: Callable, T, x, p=None, n_samples: int = 256):
     ndarray, shape (..., n)
         The averaged field at ``x``.
     """
-    _check_callable(f, "f")
-    T = _check_positive(T, "T")
+    check_callable(f, "f")
+    T = check_positive(T, "T")
     x = check_state(x, "x")
     n_samples = check_steps(n_samples, "n_samples")
     t = (T / n_samples) * np.arange(n_samples).reshape((n_samples,) + (1,) * (x.ndim - 1))
     xs = np.broadcast_to(x, (n_samples,) + x.shape)
-    vals = _check_output(f(t, xs, p), xs.shape, "f")
+    vals = check_output(f(t, xs, p), xs.shape, "f")
     return vals.mean(axis=0)
 
 
@@ -178,7 +150,7 @@ def voc_coefficients(order: int = 3) -> VOCCoefficients:
     """Derive (with sympy) the VOC cycle-mean coefficients for ``u = U1 cos ωt + U2 sin ωt``.
 
     For a **single** input field the chronological (iterated-integral) series of the pullback
-    (seed paper eq. 18/22) collapses to powers of ``Φ(t) = ∫_0^t u``: the time-varying field
+    (Hassan & Taha 2019, eqs. 18 and 22) collapses to powers of ``Φ(t) = ∫_0^t u``: the time-varying field
     ``u(t) Y`` is a time reparametrisation of the autonomous field ``Y``, so its chronological
     exponential is the flow ``φ^Y_{Φ(t)}`` of ``Y`` for "time" ``Φ(t)``; equivalently, the
     integrand ``u(s_k)⋯u(s_1)`` of the k-fold iterated integral over the simplex
@@ -191,7 +163,7 @@ def voc_coefficients(order: int = 3) -> VOCCoefficients:
     The mean over one period is the constant Fourier coefficient, obtained exactly by writing
     ``sin θ = (z − 1/z)/(2i)``, ``cos θ = (z + 1/z)/2`` and extracting the ``z⁰`` term of the
     Laurent polynomial ``Φ^k``. Results: ``c_1 = U2/ω``, ``c_2 = (U1² + 3U2²)/(4ω²)``,
-    ``c_3 = (3U1²U2 + 5U2³)/(12ω³)`` — the seed paper's extracted eq. 24 prints ``31 U1² U2``,
+    ``c_3 = (3U1²U2 + 5U2³)/(12ω³)`` — the paper's eq. 24 as extracted prints ``31 U1² U2``,
     which is wrong (a typesetting/extraction artefact).
 
     Parameters
@@ -275,7 +247,7 @@ def _as_params(params):
 
 
 def lie_bracket(g, f, x_syms):
-    """Symbolic Lie bracket ``[g, f] = (∂f/∂x) g − (∂g/∂x) f`` (seed paper's convention).
+    """Symbolic Lie bracket ``[g, f] = (∂f/∂x) g − (∂g/∂x) f`` (Hassan & Taha's convention).
 
     With this convention ``ad_g f = [g, f]`` is the derivative of the pullback of ``f`` along
     the flow of ``g``: ``d/ds (Dφ^g_s)⁻¹ f(φ^g_s) |_{s=0} = [g, f]``. For linear fields
@@ -474,7 +446,7 @@ def ad_brackets(Z_expr, Y_expr, x_syms, order: int = 3, *, params=(), cse: bool 
 
 
 def truncated_voc_average(brackets, coeffs):
-    """Truncated averaged pullback ``F̄(x) = Z + Σ_{k=1}^K c_k ad_Y^k Z`` (seed paper eq. 24).
+    """Truncated averaged pullback ``F̄(x) = Z + Σ_{k=1}^K c_k ad_Y^k Z`` (Hassan & Taha 2019, eq. 24).
 
     Parameters
     ----------
@@ -496,7 +468,7 @@ def truncated_voc_average(brackets, coeffs):
     except TypeError as exc:
         raise TypeError("brackets must be a sequence of callables (e.g. ADBrackets)") from exc
     for k, g in enumerate(funcs):
-        _check_callable(g, f"brackets[{k}]")
+        check_callable(g, f"brackets[{k}]")
     c = np.asarray(coeffs, dtype=float)
     if c.ndim == 0:
         c = c[None]
@@ -537,8 +509,8 @@ def _flow_pass(Y, dYdx, x, seq, p, max_ds, n):
     prev = np.zeros(B)
 
     def rhs(vv):
-        k = _check_output(Y(vv, p), vv.shape, "Y")
-        a = _check_output(dYdx(vv, p), vv.shape + (n,), "dYdx")
+        k = check_output(Y(vv, p), vv.shape, "Y")
+        a = check_output(dYdx(vv, p), vv.shape + (n,), "dYdx")
         return k, a
 
     for j in range(M):
@@ -589,7 +561,7 @@ def _default_max_ds(s, max_ds):
     if max_ds is None:
         span = float(np.max(s) - np.min(s)) if s.size else 0.0
         return span / 256.0 if span > 0 else 1.0
-    return _check_positive(max_ds, "max_ds")
+    return check_positive(max_ds, "max_ds")
 
 
 def forcing_flow(Y: Callable, dYdx: Callable, x, s, p=None, *, max_ds=None):
@@ -620,8 +592,8 @@ def forcing_flow(Y: Callable, dYdx: Callable, x, s, p=None, *, max_ds=None):
     jac : ndarray, shape (M, *B, n, n)
         ``jac[j, ..., a, b] = ∂φ_a/∂x_b`` at ``s[j]``; ``B`` is the broadcast batch shape.
     """
-    _check_callable(Y, "Y")
-    _check_callable(dYdx, "dYdx")
+    check_callable(Y, "Y")
+    check_callable(dYdx, "dYdx")
     x = check_state(x, "x")
     x, s = _prepare_samples(x, s)
     max_ds = _default_max_ds(s, max_ds)
@@ -658,9 +630,9 @@ def pullback(Z: Callable, Y: Callable, dYdx: Callable, x, s, p=None, *, max_ds=N
     -------
     ndarray, shape (M, *B, n)
     """
-    _check_callable(Z, "Z")
+    check_callable(Z, "Z")
     phi, jac = forcing_flow(Y, dYdx, x, s, p, max_ds=max_ds)
-    z = _check_output(Z(phi, p), phi.shape, "Z")
+    z = check_output(Z(phi, p), phi.shape, "Z")
     return np.linalg.solve(jac, z[..., None])[..., 0]
 
 
@@ -752,291 +724,15 @@ def voc_average_two_harmonic(
     return pullback_average(Z, Y, dYdx, x, s, p, max_ds=max_ds)
 
 
-# --------------------------------------------------------------------------------------------
-# (c) trim and linearisation of an averaged field with inputs
-# --------------------------------------------------------------------------------------------
+#: Names that moved to :mod:`analysis.equilibria` (old name -> new name); importing them from
+#: here still works for one release, with a DeprecationWarning.
+_MOVED = {"trim": "averaged_equilibrium", "linearize": "linearize"}
 
 
-def _as_inputs(u, name):
-    if u is None:
-        return np.zeros(0)
-    arr = np.asarray(u, dtype=float)
-    if arr.ndim == 0:
-        arr = arr[None]
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite")
-    return arr
-
-
-def _indices(idx, size, name):
-    if idx is None:
-        return np.arange(size)
-    arr = np.atleast_1d(np.asarray(idx))
-    if arr.size and not np.issubdtype(arr.dtype, np.integer):
-        raise TypeError(f"{name} must be a sequence of integer indices")
-    arr = arr.astype(int)
-    if np.any(arr < -size) or np.any(arr >= size):
-        raise ValueError(f"{name} must contain indices in [0, {size}), got {arr.tolist()}")
-    arr = np.mod(arr, size)
-    if len(set(arr.tolist())) != arr.size:
-        raise ValueError(f"{name} contains repeated indices")
-    return arr
-
-
-def _fd_steps(z, eps, size, name="eps"):
-    if eps is None:
-        # Central differences: truncation ~h², rounding ~ε/h, balanced at h ~ ε^(1/3).
-        return np.cbrt(np.finfo(float).eps) * (1.0 + np.abs(z))
-    e = np.asarray(eps, dtype=float)
-    if e.shape not in ((), (size,)) or not np.all(np.isfinite(e)) or not np.all(e > 0):
-        raise ValueError(f"{name} must be a positive scalar or an array of shape ({size},)")
-    return np.broadcast_to(e, z.shape)
-
-
-def _central_jacobian(func, z, h, cols=None):
-    """Central-difference Jacobian of ``func(z) -> (..., r)`` at ``z (..., k)``.
-
-    Only the columns ``cols`` (default all) are formed; all ``2 len(cols)`` perturbed points go
-    through one batched call of ``func``. Returns shape ``(..., r, len(cols))``.
-    """
-    k = z.shape[-1]
-    cols = np.arange(k) if cols is None else np.asarray(cols, dtype=int)
-    c = cols.size
-    hc = h[..., cols]
-    pert = hc[..., :, None] * np.eye(k)[cols]  # (..., c, k): row j perturbs component cols[j]
-    zs = np.concatenate([z[..., None, :] + pert, z[..., None, :] - pert], axis=-2)
-    vals = np.asarray(func(zs), dtype=float)
-    d = (vals[..., :c, :] - vals[..., c:, :]) / (2.0 * hc[..., :, None])
-    return np.swapaxes(d, -1, -2)
-
-
-def linearize(fbar: Callable, x, u=None, *, eps=None, dfdx=None, dfdu=None):
-    """Jacobians ``A = ∂f̄/∂x`` and ``B = ∂f̄/∂u`` of an averaged field ``f̄(x, u)``.
-
-    By central differences with all ``2(n + m)`` perturbed (state, input) pairs stacked into a
-    single batched call of ``fbar``; or exactly, for whichever of ``dfdx``/``dfdu`` is given.
-
-    Parameters
-    ----------
-    fbar : callable
-        Batched ``fbar(x, u) -> (..., r)`` with ``x (..., n)``, ``u (..., m)``.
-    x : array_like, shape (..., n)
-        Linearisation state(s).
-    u : array_like, shape (..., m), optional
-        Inputs (``None`` for none, ``m = 0``).
-    eps : float or array_like, shape (n + m,), optional
-        Absolute steps for the components of ``(x, u)``. Default ``ε^(1/3) (1 + |z_i|)`` with
-        ``ε`` the machine epsilon (≈ 6e-6 (1 + |z_i|)), which balances the O(h²) truncation and
-        O(ε/h) rounding errors of central differences for O(1)-scaled quantities; pass
-        component-wise steps for badly scaled states (e.g. fast rates).
-    dfdx, dfdu : callable, optional
-        Exact Jacobians ``dfdx(x, u) -> (..., r, n)``, ``dfdu(x, u) -> (..., r, m)``.
-
-    Returns
-    -------
-    A : ndarray, shape (..., r, n)
-    B : ndarray, shape (..., r, m)
-    """
-    _check_callable(fbar, "fbar")
-    x = check_state(x, "x")
-    u = _as_inputs(u, "u")
-    n, m = x.shape[-1], u.shape[-1]
-    bshape = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
-    x = np.broadcast_to(x, bshape + (n,))
-    u = np.broadcast_to(u, bshape + (m,))
-    if dfdx is not None:
-        _check_callable(dfdx, "dfdx")
-    if dfdu is not None:
-        _check_callable(dfdu, "dfdu")
-    A = None if dfdx is None else np.asarray(dfdx(x, u), dtype=float)
-    B = None if dfdu is None else np.asarray(dfdu(x, u), dtype=float)
-    z = np.concatenate([x, u], axis=-1)
-    h = _fd_steps(z, eps, n + m)
-    cols = [] if A is not None else list(range(n))
-    cols += [] if B is not None else list(range(n, n + m))
-    if cols:
-
-        def func(zs):
-            return fbar(zs[..., :n], zs[..., n:])
-
-        D = _central_jacobian(func, z, h, cols)
-        if A is None:
-            A, D = D[..., :n], D[..., n:]
-        if B is None:
-            B = D
-    if B is None:  # m == 0 and A given exactly
-        B = np.zeros(A.shape[:-1] + (0,))
-    return A, B
-
-
-def trim(
-    fbar: Callable,
-    x_guess,
-    u_guess=None,
-    *,
-    free_states=None,
-    fixed: Optional[Mapping[int, float]] = None,
-    free_inputs=None,
-    rows=None,
-    x_scale=None,
-    residual_scale=None,
-    method: str = "auto",
-    tol: float = 1e-12,
-    residual_tol: float = 1e-9,
-    max_nfev: Optional[int] = None,
-    eps=None,
-):
-    """Fixed point (trim) of an averaged field with free inputs: solve ``f̄(x, u) = 0``.
-
-    The unknowns are the state components ``free_states`` and the input components
-    ``free_inputs``; the remaining components stay at their guesses (or at the values in
-    ``fixed``) — use this to pin an ignorable coordinate or a gauge (e.g. a phase-fixing input).
-    Solved with :func:`scipy.optimize.least_squares`; the Jacobian is by central differences
-    with all perturbations stacked into one batched call of ``fbar``.
-
-    Parameters
-    ----------
-    fbar : callable
-        Batched ``fbar(x, u) -> (..., r)``.
-    x_guess : array_like, shape (n,)
-        Initial state (also supplies the non-free components).
-    u_guess : array_like, shape (m,), optional
-        Initial inputs.
-    free_states : sequence of int, optional
-        Indices of the unknown state components; default all not in ``fixed``.
-    fixed : mapping {int: float}, optional
-        Values of state components held fixed (override ``x_guess``); must not overlap
-        ``free_states``.
-    free_inputs : sequence of int, optional
-        Indices of the unknown inputs; default all.
-    rows : sequence of int, optional
-        Residual components to zero; default all ``r``.
-    x_scale : array_like, optional
-        Typical magnitudes of the unknowns (``least_squares``'s ``x_scale``; also sets the
-        finite-difference steps ``ε^(1/3)·x_scale`` unless ``eps`` is given).
-    residual_scale : array_like, optional
-        Typical magnitudes of the residual rows (residuals are divided by it).
-    method : {'auto', 'lm', 'trf', 'dogbox'}
-        ``'auto'``: ``'lm'`` if there are at least as many residuals as unknowns, else ``'trf'``.
-    tol : float
-        ``xtol = ftol = gtol`` of ``least_squares``.
-    residual_tol : float
-        ``success`` also requires the scaled residual norm to be at most this.
-    max_nfev : int, optional
-        Passed to ``least_squares``.
-    eps : float or array_like, optional
-        Absolute finite-difference steps of the unknowns.
-
-    Returns
-    -------
-    scipy.optimize.OptimizeResult
-        ``success``, ``message``, ``x`` (full state), ``u`` (full input), ``fun`` (unscaled
-        residual rows), ``residual_norm`` (scaled, 2-norm), ``nfev``, ``unknowns`` and the raw
-        ``least_squares`` result in ``solver``. Never raises on non-convergence.
-    """
-    _check_callable(fbar, "fbar")
-    x0 = check_state(x_guess, "x_guess")
-    if x0.ndim != 1:
-        raise ValueError(f"x_guess must be a single state of shape (n,), got {x0.shape}")
-    u0 = _as_inputs(u_guess, "u_guess")
-    if u0.ndim != 1:
-        raise ValueError(f"u_guess must have shape (m,), got {u0.shape}")
-    n, m = x0.size, u0.size
-    x0 = x0.copy()
-    fixed = {} if fixed is None else dict(fixed)
-    fixed_idx = _indices(list(fixed.keys()), n, "fixed") if fixed else np.zeros(0, int)
-    for i, val in zip(fixed_idx, fixed.values()):
-        if not np.isfinite(val):
-            raise ValueError(f"fixed[{i}] must be finite")
-        x0[i] = float(val)
-    if free_states is None:
-        fs = np.array([i for i in range(n) if i not in set(fixed_idx.tolist())], dtype=int)
-    else:
-        fs = _indices(free_states, n, "free_states")
-        overlap = set(fs.tolist()) & set(fixed_idx.tolist())
-        if overlap:
-            raise ValueError(f"free_states and fixed overlap at indices {sorted(overlap)}")
-    fi = _indices(free_inputs, m, "free_inputs") if m else np.zeros(0, int)
-    k = fs.size + fi.size
-    if k == 0:
-        raise ValueError("no unknowns: free_states and free_inputs are both empty")
-    if method not in ("auto", "lm", "trf", "dogbox"):
-        raise ValueError(f"method must be 'auto', 'lm', 'trf' or 'dogbox', got {method!r}")
-    tol = _check_positive(tol, "tol")
-    residual_tol = _check_positive(residual_tol, "residual_tol")
-
-    def assemble(zz):
-        zz = np.asarray(zz, dtype=float)
-        bs = zz.shape[:-1]
-        xx = np.broadcast_to(x0, bs + (n,)).copy()
-        uu = np.broadcast_to(u0, bs + (m,)).copy()
-        xx[..., fs] = zz[..., : fs.size]
-        uu[..., fi] = zz[..., fs.size :]
-        return xx, uu
-
-    z0 = np.concatenate([x0[fs], u0[fi]])
-    f0 = np.asarray(fbar(*assemble(z0)), dtype=float)
-    if f0.ndim != 1:
-        raise ValueError(f"fbar must return shape (r,) for a single state, got {f0.shape}")
-    r_idx = _indices(rows, f0.size, "rows")
-    if residual_scale is None:
-        rs = np.ones(r_idx.size)
-    else:
-        rs = np.broadcast_to(np.asarray(residual_scale, dtype=float), (r_idx.size,))
-        if not np.all(np.isfinite(rs)) or np.any(rs <= 0):
-            raise ValueError(f"residual_scale must be positive with {r_idx.size} entries")
-    if x_scale is None:
-        xs = np.ones(k)
-    else:
-        xs = np.broadcast_to(np.asarray(x_scale, dtype=float), (k,))
-        if not np.all(np.isfinite(xs)) or np.any(xs <= 0):
-            raise ValueError(f"x_scale must be positive with {k} entries (one per unknown)")
-    if eps is None:
-        h_default = np.cbrt(np.finfo(float).eps) * xs
-        steps = lambda zz: h_default * (1.0 + np.abs(zz) / xs)  # noqa: E731
-    else:
-        e = _fd_steps(z0, eps, k, "eps")
-        steps = lambda zz: e  # noqa: E731
-
-    def residual(zz):
-        return np.asarray(fbar(*assemble(zz)), dtype=float)[..., r_idx] / rs
-
-    def jac(zz):
-        return _central_jacobian(residual, zz, steps(zz))
-
-    if method == "auto":
-        method = "lm" if r_idx.size >= k else "trf"
-    info = dict(unknowns=z0.copy(), free_states=fs, free_inputs=fi, rows=r_idx)
-    if not np.all(np.isfinite(residual(z0))):
-        x_, u_ = assemble(z0)
-        return OptimizeResult(
-            success=False, status=-10, message="fbar is not finite at the initial guess",
-            x=x_, u=u_, fun=f0[r_idx], residual_norm=np.inf, nfev=1, solver=None, **info,
-        )
-    try:
-        sol = least_squares(
-            residual, z0, jac=jac, method=method, x_scale=xs, xtol=tol, ftol=tol, gtol=tol,
-            max_nfev=max_nfev,
-        )
-    except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
-        x_, u_ = assemble(z0)
-        return OptimizeResult(
-            success=False, status=-11, message=f"solver failed: {exc}", x=x_, u=u_,
-            fun=f0[r_idx], residual_norm=float(np.linalg.norm(f0[r_idx] / rs)), nfev=None,
-            solver=None, **info,
-        )
-    x_, u_ = assemble(sol.x)
-    fun = np.asarray(fbar(x_, u_), dtype=float)[r_idx]
-    rn = float(np.linalg.norm(fun / rs))
-    ok = bool(sol.success) and rn <= residual_tol
-    if ok:
-        msg = f"converged: {sol.message}"
-    elif sol.success:
-        msg = f"solver stopped ({sol.message}) but residual norm {rn:.3e} > residual_tol"
-    else:
-        msg = f"not converged: {sol.message}"
-    info["unknowns"] = sol.x
-    return OptimizeResult(
-        success=ok, status=sol.status, message=msg, x=x_, u=u_, fun=fun, residual_norm=rn,
-        nfev=sol.nfev, solver=sol, **info,
-    )
+def __getattr__(name):
+    if name in _MOVED:
+        new = _MOVED[name]
+        warnings.warn(f"analysis.averaging.{name} is deprecated; use analysis.equilibria.{new}",
+                      DeprecationWarning, stacklevel=2)
+        return getattr(equilibria, new)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,4 +1,5 @@
-"""Tests of analysis.averaging: coefficients, brackets, direct/pullback averaging, trim."""
+"""Tests of analysis.averaging (coefficients, brackets, direct/pullback averaging) and
+analysis.equilibria (averaged equilibrium, linearisation)."""
 
 import math
 
@@ -15,15 +16,14 @@ from analysis.averaging import (
     forcing_flow,
     lambdify_field,
     lie_bracket,
-    linearize,
     pullback,
     pullback_average,
-    trim,
     truncated_voc_average,
     two_harmonic_phi,
     voc_average_two_harmonic,
     voc_coefficients,
 )
+from analysis.equilibria import averaged_equilibrium, linearize
 from analysis.integrate import rk4_variational
 
 RNG = np.random.default_rng(20240611)
@@ -38,7 +38,7 @@ def test_voc_coefficients_symbolic():
     assert sp.simplify(c.exprs[0] - U2 / w) == 0
     assert sp.simplify(c.exprs[1] - (U1**2 + 3 * U2**2) / (4 * w**2)) == 0
     direct = (3 * U1**2 * U2 + 5 * U2**3) / (12 * w**3)
-    printed = (31 * U1**2 * U2 + 5 * U2**3) / (12 * w**3)  # seed paper eq. 24 as extracted
+    printed = (31 * U1**2 * U2 + 5 * U2**3) / (12 * w**3)  # Hassan & Taha eq. 24 as extracted
     assert sp.simplify(c.exprs[2] - direct) == 0
     assert sp.simplify(c.exprs[2] - printed) != 0
 
@@ -347,7 +347,7 @@ def test_voc_average_batched_inputs_match_scalar_calls():
         np.testing.assert_allclose(batched[i], single, rtol=1e-12, atol=1e-12)
 
 
-# ------------------------------------------------------------------ trim and linearise
+# ------------------------------------------------------------------ equilibrium and linearisation
 
 K_STIFF, D_W, C_Q = 2.0, 0.7, 0.4
 
@@ -376,9 +376,9 @@ def _hover_jac(x, u):
     return A, B
 
 
-def test_trim_with_fixed_state_and_gauge():
+def test_equilibrium_with_fixed_state_and_gauge():
     delta = 0.2
-    res = trim(
+    res = averaged_equilibrium(
         _hover_fbar, np.array([0.0, 0.1, 0.1, 0.0]), np.array([3.0, delta]),
         fixed={0: 0.0}, free_inputs=[0],
     )
@@ -413,17 +413,17 @@ def test_trim_with_fixed_state_and_gauge():
     assert B1.shape == (4, 0)
 
 
-def test_trim_never_raises_on_failure():
+def test_equilibrium_never_raises_on_failure():
     def no_root(x, u):
         return np.stack([x[..., 0] ** 2 + 1.0 + 0 * u[..., 0], x[..., 1] - u[..., 0]], axis=-1)
 
-    res = trim(no_root, np.array([0.5, 0.0]), np.array([0.0]))
+    res = averaged_equilibrium(no_root, np.array([0.5, 0.0]), np.array([0.0]))
     assert not res.success and "residual" in res.message
     assert np.isfinite(res.residual_norm)
-    res = trim(_hover_fbar, np.array([0.0, 0.1, 0.1, 0.0]), np.array([3.0, 0.2]),
-               fixed={0: 0.0}, free_inputs=[0], max_nfev=1)
+    res = averaged_equilibrium(_hover_fbar, np.array([0.0, 0.1, 0.1, 0.0]), np.array([3.0, 0.2]),
+                               fixed={0: 0.0}, free_inputs=[0], max_nfev=1)
     assert not res.success
-    res = trim(lambda x, u: np.full(x.shape, np.nan), np.zeros(2), None)
+    res = averaged_equilibrium(lambda x, u: np.full(x.shape, np.nan), np.zeros(2), None)
     assert not res.success and "finite" in res.message
 
 
@@ -459,11 +459,27 @@ def test_bad_inputs_raise():
     with pytest.raises(ValueError, match="eps"):
         linearize(_hover_fbar, np.zeros(4), np.ones(2), eps=np.ones(3))
     with pytest.raises(ValueError, match="overlap"):
-        trim(_hover_fbar, np.zeros(4), np.ones(2), free_states=[0, 1], fixed={0: 0.0})
+        averaged_equilibrium(_hover_fbar, np.zeros(4), np.ones(2), free_states=[0, 1], fixed={0: 0.0})
     with pytest.raises(ValueError, match="free_inputs"):
-        trim(_hover_fbar, np.zeros(4), np.ones(2), free_inputs=[5])
+        averaged_equilibrium(_hover_fbar, np.zeros(4), np.ones(2), free_inputs=[5])
     with pytest.raises(ValueError, match="x_guess"):
-        trim(_hover_fbar, np.full(4, np.nan), np.ones(2))
+        averaged_equilibrium(_hover_fbar, np.full(4, np.nan), np.ones(2))
+
+
+def test_old_names_warn_and_are_the_new_functions():
+    import analysis
+    import analysis.averaging as averaging
+
+    for module, old, new in [(analysis, "trim", averaged_equilibrium),
+                             (averaging, "trim", averaged_equilibrium),
+                             (averaging, "linearize", linearize)]:
+        with pytest.warns(DeprecationWarning, match="deprecated"):
+            assert getattr(module, old) is new
+    with pytest.warns(DeprecationWarning):
+        from analysis import trim  # noqa: F401
+    assert analysis.linearize is linearize  # not renamed at the top level: no warning
+    with pytest.raises(AttributeError):
+        averaging.no_such_name
 
 
 def test_ad3_exact_for_six_state_mechanical_field():
