@@ -87,7 +87,7 @@ def floquet(monodromy, T, *, trace_integral=None) -> FloquetResult:
     Parameters
     ----------
     monodromy : array_like, shape (n, n)
-        ``Φ(T) = ∂x(T)/∂x(0)``, e.g. the product of shooting-segment Jacobians (seed 000 eq. 19).
+        ``Φ(T) = ∂x(T)/∂x(0)``, e.g. the product of shooting-segment Jacobians (Ducci et al. 2021, eq. 19).
     T : float
         Period (> 0).
     trace_integral : float, optional

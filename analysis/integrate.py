@@ -282,7 +282,7 @@ def fd_stm(
     central: bool = True,
     trajectory: bool = False,
 ):
-    """State-transition matrix by finite differences of the RK4 flow (seed 000, App. A).
+    """State-transition matrix by finite differences of the RK4 flow (Ducci et al. 2021, App. A).
 
     All ``2n`` (central) or ``n`` (forward) perturbed trajectories and the reference one are
     stacked into a single batched :func:`rk4` call.

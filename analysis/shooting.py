@@ -50,7 +50,7 @@ def _check_solver_options(tol, lam0, nu, jac, dfdx, linear_solver):
 
 
 def _check_unknowns(theta0, make_p, conditions):
-    """Free parameters and extra conditions: returns ``(k, conditions)``."""
+    """Free parameters and extra conditions: returns ``(k, conditions)`` (``k`` free)."""
     k = 0
     if theta0 is not None:
         if make_p is None:
@@ -68,7 +68,7 @@ def _check_unknowns(theta0, make_p, conditions):
     return k, conditions
 
 
-def _check_shapes(conditions, n, S, k, scale):
+def _check_shapes(conditions, n, S, scale):
     for c in conditions:
         if isinstance(c, FixedCondition) and not (0 <= c.index < n and 0 <= c.node < S):
             raise ValueError(f"FixedCondition index must be in [0, {n}) and node in [0, {S})")
@@ -153,14 +153,14 @@ def shoot(
     callback : callable, optional
         ``callback(iteration, points, theta, max_abs_residual)`` after each accepted step.
     linear_solver : {"auto", "dense", "sparse"}
-        How the Jacobian is assembled and the Levenberg–Marquardt step solved. ``"dense"``:
-        a dense array and least squares on the
-        stacked ``[J; √λ D]``, O((S n)³) per step; ``"sparse"``: the Jacobian is kept as a
-        sparse matrix (S diagonal blocks ``Φ_k``, S identity blocks on the cyclic
-        super-diagonal, plus the condition rows and parameter columns) and the step solved from
-        the sparse augmented system, O(S) per step (``n_segments = 1000`` in well under a
-        second per iteration on a 2-state field). ``"auto"`` (default): dense up to
-        :data:`DENSE_MAX_UNKNOWNS` unknowns ``S·n + k``, sparse above; the two agree to
+        How the Jacobian is held and the Levenberg–Marquardt step solved (both come from the
+        one assembly of its blocks, so they hold the same entries). ``"dense"``: an array, and
+        least squares on the stacked ``[J; √λ D]``, O((S n)³) per step; ``"sparse"``: a CSR
+        matrix (S diagonal blocks ``Φ_k``, S identity blocks on the cyclic super-diagonal,
+        plus the condition rows and parameter columns) and the step solved from the sparse
+        augmented system, O(S) per step (``n_segments = 1000`` in well under a second per
+        iteration on a 2-state field). ``"auto"`` (default): dense up to
+        :data:`DENSE_MAX_UNKNOWNS` unknowns ``S·n + k``, sparse above; the two steps agree to
         round-off.
 
     Returns
@@ -175,7 +175,7 @@ def shoot(
     jac = _check_solver_options(tol, lam0, nu, jac, dfdx, linear_solver)
     k, conditions = _check_unknowns(theta0, make_p, conditions)
     n = check_state(x_guess, "x_guess").shape[-1]
-    _check_shapes(conditions, n, S, k, scale)
+    _check_shapes(conditions, n, S, scale)
     sparse = linear_solver == "sparse" or (linear_solver == "auto" and S * n + k > DENSE_MAX_UNKNOWNS)
     problem = ShootingProblem(
         f, T, n, n_segments=S, n_steps=n_steps, t0=t0, p=p, dfdx=dfdx, jac=jac, theta0=theta0,

@@ -106,7 +106,7 @@ def test_nonpositive_period(T):
 @pytest.mark.parametrize("P", [np.diag([2.0, 0.0]), np.array([[0.0, 1.0], [0.0, 0.0]]),
                                np.array([[0.5, -1.0], [1.0, 0.5]]) @ np.diag([1.0, 0.0])])
 def test_singular_monodromy_is_marked_not_nan(P):
-    # before: exponents -inf+nanj and a silent liouville_error = nan
+    # a zero multiplier has exponent −∞ (not −∞+nan·j), and the Liouville check says why it is absent
     fr = floquet(P, 0.5, trace_integral=-np.inf)
     zero = fr.multipliers == 0
     assert zero.any() and fr.singular and "singular" in fr.message

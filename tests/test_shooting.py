@@ -1,7 +1,11 @@
 import numpy as np
 import pytest
+import scipy.sparse as sps
 
-from analysis import FixedCondition, MeanCondition, continue_orbits, rk4, shoot
+from analysis import FixedCondition, MeanCondition, ShootingResult, continue_orbits, rk4, shoot
+from analysis._shooting.lm import levenberg_marquardt
+from analysis._shooting.problem import Iterate, ShootingProblem
+from analysis._shooting.result import shooting_result
 from tests.systems import duffing, duffing_jac, vdp, vdp_jac
 
 P_DUFF = (0.3, 1.0, 0.5, 0.8, 1.2)
@@ -138,7 +142,7 @@ def test_batched_theta_matches_separate_parameter_columns():
     assert b.nit == a.nit
 
 
-# --- issue 10: solvers never raise on non-convergence, and scale with n_segments ---------------
+# --- solvers never raise on non-convergence, and scale with n_segments ----------------------------
 
 def _blow_up(t, x, p):  # ẋ = x³ leaves every bound in finite time (x0 = 2: at t = 1/8)
     return x ** 3
@@ -146,7 +150,7 @@ def _blow_up(t, x, p):  # ẋ = x³ leaves every bound in finite time (x0 = 2: a
 
 @pytest.mark.parametrize("guess", [[2.0], [[2.0], [3.0]]], ids=["(n,) guess", "(S, n) guess"])
 def test_non_finite_field_is_reported_not_raised(guess):
-    # before: the (n,) guess raised "x0 must be finite" while filling the nodes
+    # the blow-up is met while filling the nodes from an (n,) guess: reported, not raised
     res = shoot(_blow_up, 1.0, guess, n_segments=2, n_steps=20)
     assert not res.success and res.status == 3 and "non-finite" in res.message
 
@@ -175,8 +179,8 @@ def test_sparse_step_matches_dense_step(free):
 
 
 def test_many_segments_use_the_sparse_step():
-    # before: the dense step (O(S³)) took ≈ 26 s here, and minutes for a 6-state field;
-    # the sparse step takes ≈ 0.1 s. No wall-clock assert: the solver choice is checked.
+    # a dense step is O(S³) (≈ 26 s here, minutes for a 6-state field), a sparse one ≈ 0.1 s.
+    # No wall-clock assert: the solver choice is checked.
     res = shoot(duffing, T_DUFF, [3.0, -2.0], P_DUFF, n_segments=1000, n_steps=1000, tol=1e-10)
     assert res.linear_solver == "sparse" and res.success, res.message
     ref = shoot(duffing, T_DUFF, res.x0, P_DUFF, n_segments=1, n_steps=1000, tol=1e-12)
@@ -186,14 +190,14 @@ def test_many_segments_use_the_sparse_step():
 
 
 def test_continuation_without_orbit_at_first_value_returns_message():
-    # before: raised "x0 must be finite" from the shooting start-up
+    # no orbit at the first value: a message, not an exception from the shooting start-up
     res = continue_orbits(_blow_up, 1.0, [2.0], [1.0, 2.0], lambda s: None, n_segments=2, n_steps=20)
     assert not res.success and "first value" in res.message and len(res.solutions) == 0 and res.s.size == 0
 
 
 @pytest.mark.parametrize("bad", [2000, -1, 2.5, True])
 def test_continuation_max_halvings_validated(bad):
-    # before: 2000 overflowed (OverflowError) at the first failed step; -1 and 2.5 were accepted
+    # 2000 halvings would overflow the step size (OverflowError); -1 and 2.5 are not counts
     with pytest.raises(ValueError, match="max_halvings"):
         continue_orbits(lambda t, x, p: p - x ** 2, 1.0, [1.0], [1.0, -1.0], lambda s: s, n_segments=2,
                         n_steps=20, max_halvings=bad)
@@ -204,3 +208,90 @@ def test_continuation_stops_where_orbits_cease_with_max_halvings_60():
     res = continue_orbits(lambda t, x, p: p - x ** 2, 1.0, [1.0], [1.0, -1.0], lambda s: s, n_segments=2,
                           n_steps=20, max_halvings=60)
     assert not res.success and "branch lost" in res.message and abs(res.s[-1]) < 1e-6
+
+
+# --- the problem object, the solver and the result on their own ----------------------------------
+
+def _forced_problem(S, sparse):
+    """Duffing with the forcing amplitude and a bias force free, a fixed component and a cycle
+    mean of x²: every kind of Jacobian block (Φ_k, −I, condition rows, parameter columns)."""
+    def f(t, x, p):
+        bias = np.stack([np.zeros_like(x[..., 0]), np.full_like(x[..., 0], p[1])], -1)
+        return duffing(t, x, (0.3, 1.0, 0.5, p[0], 1.2)) + bias
+
+    def fj(t, x, p):
+        return duffing_jac(t, x, (0.3, 1.0, 0.5, p[0], 1.2))
+
+    conds = (FixedCondition(0, 0.5, node=S - 1, scale=2.0),
+             MeanCondition(lambda t, x: x[..., 0] ** 2, target=0.4, scale=0.5))
+    return ShootingProblem(f, T_DUFF, 2, n_segments=S, n_steps=240, dfdx=fj, jac="variational",
+                           theta0=[0.5, 0.1], make_p=lambda th: (th[0], th[1]), conditions=conds,
+                           scale=[1.0, 2.0], theta_scale=[0.5, 0.2], sparse=sparse)
+
+
+def _some_iterate(problem):
+    pts, msg = problem.initial_points([0.4, 0.3])
+    assert msg is None
+    return Iterate(pts + 0.05 * np.arange(pts.size).reshape(pts.shape), problem.theta0.copy())
+
+
+@pytest.mark.parametrize("S", [1, 3])
+def test_dense_and_sparse_assemblies_hold_the_same_jacobian(S):
+    dense, sparse = _forced_problem(S, False), _forced_problem(S, True)
+    it = _some_iterate(dense)
+    a, b = dense.evaluate(it), sparse.evaluate(it)
+    assert isinstance(a.jacobian, np.ndarray) and sps.issparse(b.jacobian)
+    assert a.jacobian.shape == (dense.n_residuals, dense.n_unknowns) == (2 * S + 2, 2 * S + 2)
+    np.testing.assert_array_equal(a.residual, b.residual)
+    np.testing.assert_array_equal(b.jacobian.toarray(), a.jacobian)  # one assembly: same entries
+    if S == 1:  # the continuity block is Φ − I (the two overlapping blocks are summed)
+        np.testing.assert_array_equal(a.jacobian[:2, :2], a.flow.stm[0] * [[1.0, 2.0], [0.5, 1.0]] - np.eye(2))
+
+
+@pytest.mark.parametrize("S", [1, 3])
+def test_jacobian_matches_finite_differences_of_the_residual(S):
+    problem = _forced_problem(S, False)
+    it = _some_iterate(problem)
+    ev = problem.evaluate(it)
+    h = 1e-6
+    fd = np.empty_like(ev.jacobian)
+    for j in range(problem.n_unknowns):  # central differences in the scaled unknowns z
+        dz = np.zeros(problem.n_unknowns)
+        dz[j] = h
+        rp = problem.evaluate(problem.advance(it, dz), with_jac=False).residual
+        rm = problem.evaluate(problem.advance(it, -dz), with_jac=False).residual
+        fd[:, j] = (rp - rm) / (2 * h)
+    np.testing.assert_allclose(ev.jacobian, fd, atol=1e-6 * np.max(np.abs(fd)))
+
+
+def test_problem_solver_and_result_compose_to_shoot():
+    problem = _forced_problem(3, False)
+    pts, _ = problem.initial_points([0.5, 0.0])
+    out = levenberg_marquardt(problem, Iterate(pts, problem.theta0.copy()), tol=1e-10, max_iter=50,
+                              lam0=1e-3, nu=10.0)
+    res = shooting_result(problem, out)
+    ref = shoot(problem.f, T_DUFF, [0.5, 0.0], n_segments=3, n_steps=240, dfdx=problem.dfdx,
+                theta0=[0.5, 0.1], make_p=problem.make_p, conditions=problem.conditions,
+                scale=[1.0, 2.0], theta_scale=[0.5, 0.2], tol=1e-10)
+    assert res.success and ref.success
+    np.testing.assert_array_equal(res.points, ref.points)
+    np.testing.assert_array_equal(res.residual_history, ref.residual_history)
+    np.testing.assert_array_equal(res.multipliers, ref.multipliers)
+
+
+def test_result_of_a_non_converging_problem_says_so():
+    # ẋ = 1 has no periodic orbit: the iteration stops without converging, and the result says so
+    problem = ShootingProblem(lambda t, x, p: np.ones_like(x), 1.0, 1, n_segments=2, n_steps=10)
+    pts, _ = problem.initial_points([0.0])
+    res = shooting_result(problem, levenberg_marquardt(problem, Iterate(pts, problem.theta0),
+                                                       tol=1e-8, max_iter=20, lam0=1e-3, nu=10.0))
+    assert isinstance(res, ShootingResult) and not res.success
+    assert res.status in (1, 2) and res.message.startswith(("iteration limit", "no Levenberg"))
+    assert res.residual_history[-1] > 0.1  # the continuity gap 1/S cannot close
+    assert res.nit == res.lam_history.size and res.njev >= res.nit + 1
+    # a guess where the field is not finite ends at once with status 3 and no cycle data
+    bad = ShootingProblem(lambda t, x, p: np.log(x - 1.0), 1.0, 1, n_segments=2, n_steps=10)
+    res = shooting_result(bad, levenberg_marquardt(bad, Iterate(np.zeros((2, 1)), bad.theta0),
+                                                   tol=1e-8, max_iter=20, lam0=1e-3, nu=10.0))
+    assert not res.success and res.status == 3 and "non-finite" in res.message
+    assert "floquet" not in res and res.nit == 0
