@@ -89,8 +89,9 @@ class Evaluation(NamedTuple):
     jacobian: Optional[Union[np.ndarray, sps.csr_matrix]] = None
 
     def is_finite(self) -> bool:
+        """Residual and (if present) Jacobian entries all finite."""
         jac = self.jacobian.data if sps.issparse(self.jacobian) else self.jacobian
-        return bool(np.all(np.isfinite(self.residual)) and np.all(np.isfinite(jac)))
+        return bool(np.all(np.isfinite(self.residual)) and (jac is None or np.all(np.isfinite(jac))))
 
 
 def _state_eps(x):
