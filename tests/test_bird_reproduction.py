@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from flapenv.analyses import bird as B
+from flapenv.studies import bird as B
 from flapenv.models.bird import BirdModel, BirdParams
 
 

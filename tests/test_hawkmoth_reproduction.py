@@ -15,7 +15,7 @@ from scipy.integrate import quad
 
 from analysis import pullback, rk4, voc_average_two_harmonic, voc_coefficients
 from analysis.averaging import ad_brackets
-from flapenv.analyses import hawkmoth as ha
+from flapenv.studies import hawkmoth as ha
 from flapenv.models import hawkmoth as hm
 from flapenv.models.hawkmoth import HawkmothParams
 from flapenv.reproduce.common import jsonable

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 import flapenv
-from flapenv.analyses.trim import GRID_STEPS, cache_dir, mismatch, solve_trim, trim_for
+from flapenv.trimming import GRID_STEPS, cache_dir, mismatch, solve_trim, trim_for
 from flapenv.models.bird import BirdParams
 from flapenv.models.hawkmoth import HawkmothParams
-from flapenv.trim import REGENERATE, TrimCycle, TrimFileError, load_trim
+from flapenv.cycles import REGENERATE, TrimCycle, TrimFileError, load_trim
 
 
-@pytest.mark.parametrize("name", list(flapenv.trim.SHIPPED))
+@pytest.mark.parametrize("name", list(flapenv.cycles.SHIPPED))
 def test_shipped_cycle_matches_a_fresh_solve(name):
     shipped = load_trim(name)
     fresh = solve_trim(name)
@@ -28,11 +28,11 @@ def test_shipped_cycle_matches_a_fresh_solve(name):
     for k, v in fresh.inputs.items():
         assert shipped.inputs[k] == pytest.approx(v, rel=1e-6, abs=1e-12)
     # the full parameter record, bird included (its amplitude is the solve's unknown, compared above)
-    from flapenv.analyses.trim import trim_key
+    from flapenv.trimming import trim_key
     assert trim_key(name, shipped.params, shipped.inputs) == trim_key(name, fresh.params, shipped.inputs)
 
 
-@pytest.mark.parametrize("name", list(flapenv.trim.SHIPPED))
+@pytest.mark.parametrize("name", list(flapenv.cycles.SHIPPED))
 def test_shipped_cycle_is_periodic_and_floquet_consistent(name):
     tc = load_trim(name)
     assert tc.validate() is None
@@ -111,7 +111,7 @@ def test_damaged_trim_files_fail_with_the_file_and_the_fix(tmp_path):
 
 
 def test_trim_file_is_a_zip_without_pickles():
-    path = flapenv.trim.DATA_DIR / "bird_trim.npz"
+    path = flapenv.cycles.DATA_DIR / "bird_trim.npz"
     with zipfile.ZipFile(path) as z:
         assert all(n.endswith(".npy") for n in z.namelist())
     load_trim("bird")  # allow_pickle=False load succeeds

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from analysis import rk4, rk4_variational
-from flapenv.analyses import bird as B
+from flapenv.studies import bird as B
 from flapenv.models.bird import BirdParams
 
 pytestmark = pytest.mark.bench

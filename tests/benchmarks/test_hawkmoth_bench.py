@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from flapenv.analyses import hawkmoth as ha
+from flapenv.studies import hawkmoth as ha
 from flapenv.models import hawkmoth as hm
 from flapenv.models.hawkmoth import HawkmothParams
 

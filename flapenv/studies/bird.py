@@ -544,13 +544,13 @@ def authors_validation(which: Sequence[str] = ("M=2, t_steps=70",), tol: float =
 # ---------------------------------------------------------------------------------------------
 def bird_trim_cycle(params: Optional[BirdParams] = None, n_steps: int = 160, *,
                     tol: float = 1e-9, A_guess_deg: float = 43.4):
-    """The level-flight limit cycle (A_sx = A_sx*, W̄_ff = 0) as a :class:`flapenv.trim.TrimCycle`
+    """The level-flight limit cycle (A_sx = A_sx*, W̄_ff = 0) as a :class:`flapenv.cycles.TrimCycle`
     on a grid of exactly ``n_steps`` RK4 steps per period (4 shooting segments; the environment
     steps on this grid).
 
     Inputs: ``{"A_sx": A_sx* [rad], "r_sh_z": shoulder z_w offset [m]}``.
     """
-    from flapenv.trim import TrimCycle
+    from flapenv.cycles import TrimCycle
 
     if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 4 \
             or n_steps % 4:
@@ -561,11 +561,11 @@ def bird_trim_cycle(params: Optional[BirdParams] = None, n_steps: int = 160, *,
     if not res.success:
         raise RuntimeError(f"bird level-flight trim did not converge: {res.message}")
     p = res.params
-    from flapenv.trim import params_record
+    from flapenv.cycles import params_record
 
     meta = {
-        "source": "flapenv.analyses.bird.bird_trim_cycle (level flight, paper eqs. 23-24)",
-        "params": params_record(p),  # the solved amplitude included (flapenv.analyses.trim.trim_key)
+        "source": "flapenv.studies.bird.bird_trim_cycle (level flight, paper eqs. 23-24)",
+        "params": params_record(p),  # the solved amplitude included (flapenv.trimming.trim_key)
         "A_sx_deg": res.A_sx_deg, "mean_W_ff": res.mean_W_ff,
         "mean_U_ff": res.summary["mean_U_ff"], "SM": p.SM, "r_sh_z": p.r_sh_z,
         "circulation": p.aero.circulation, "jacobian": p.aero.jacobian, "tol": tol,
@@ -580,14 +580,14 @@ def bird_amplitude_cycle(amplitude_deg: float, params: Optional[BirdParams] = No
                          x_guess=None, tol: float = 1e-9):
     """The limit cycle at the fixed flapping amplitude ``amplitude_deg`` [deg] (a point of the
     amplitude family of :func:`amplitude_sweep`: above A_sx* the bird climbs, below it descends)
-    as a :class:`flapenv.trim.TrimCycle` on a grid of ``n_steps`` RK4 steps per period, 4
+    as a :class:`flapenv.cycles.TrimCycle` on a grid of ``n_steps`` RK4 steps per period, 4
     shooting segments, solved to ``max|E| < tol`` from ``x_guess`` (the level cycle's first node
     is a good one: the family is smooth, a step of 2-3 degrees converges in 5-7 LM iterations).
 
     Inputs ``{"A_sx": [rad], "r_sh_z": [m]}``; ``meta`` records the mean climb rate
     ``mean_W_ff`` [m/s, up] and the path angle [deg] besides the parameters.
     """
-    from flapenv.trim import TrimCycle, params_record
+    from flapenv.cycles import TrimCycle, params_record
 
     if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 4 \
             or n_steps % 4:
@@ -602,7 +602,7 @@ def bird_amplitude_cycle(amplitude_deg: float, params: Optional[BirdParams] = No
         raise RuntimeError(f"bird cycle at A_sx = {amplitude_deg} deg did not converge: {res.message}")
     sm = res.summary
     meta = {
-        "source": "flapenv.analyses.bird.bird_amplitude_cycle (fixed amplitude, paper section 4.2)",
+        "source": "flapenv.studies.bird.bird_amplitude_cycle (fixed amplitude, paper section 4.2)",
         "params": params_record(p), "A_sx_deg": float(amplitude_deg), "mean_W_ff": sm["mean_W_ff"],
         "mean_U_ff": sm["mean_U_ff"], "path_angle_deg": sm["path_angle_deg"], "SM": p.SM, "r_sh_z": p.r_sh_z,
         "circulation": p.aero.circulation, "jacobian": p.aero.jacobian, "tol": tol, "lm_lam0": 1e-3,

@@ -913,17 +913,17 @@ def rk4_convergence(p=None, steps=(240, 480, 960, 1920), U2: float = 0.0, base=N
 
 
 def hover_trim_cycle(p=None, n_steps: int = 480):
-    """The hover trim cycle for the environments (:class:`flapenv.trim.TrimCycle`).
+    """The hover trim cycle for the environments (:class:`flapenv.cycles.TrimCycle`).
 
     Gauge **U2 = 0**: the torque is the pure cosine τ = U1 cos ωt (U1 = U_R), so the env's trim
     input is ``{"U1": U_R, "U2": 0.0}`` [N m]. The orbit is solved by single shooting on the
     RK4 grid of ``n_steps`` steps per period (default 480; pass the grid the environment steps
-    on, ``flapenv.trim.GRID_STEPS["hawkmoth"]``), so a flier started on the cycle with zero action
+    on, ``flapenv.cycles.GRID_STEPS["hawkmoth"]``), so a flier started on the cycle with zero action
     stays on it to the shooting residual (~1e-10). The multipliers are those of the discrete RK4
     map on that grid (what the environment experiences); they differ from the adaptive
     reference by ~1e-3 (docs/hawkmoth.md, "RK4 convergence").
     """
-    from flapenv.trim import TrimCycle, params_record
+    from flapenv.cycles import TrimCycle, params_record
 
     p = _p(p)
     res = hover_orbit(p, U2=0.0, n_steps=n_steps, n_segments=1)

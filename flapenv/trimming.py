@@ -5,7 +5,7 @@
 * :func:`trim_for` — what an environment flies: the shipped cycle when the parameters are the
   ones it was solved for, else a cycle from the on-disk cache, else a fresh solve (announced,
   timed, then cached). An environment never flies a cycle solved for other parameters.
-* ``python -m flapenv.analyses.trim --regenerate [hawkmoth] [bird] [bird_climb] [bird_descend]``
+* ``python -m flapenv.trimming --regenerate [hawkmoth] [bird] [bird_climb] [bird_descend]``
   rewrites ``flapenv/data/*_trim.npz`` (a test re-solves them and compares, so shipped data cannot go
   stale silently).
 
@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 from typing import Optional
 
-from flapenv.trim import DATA_DIR, SHIPPED, TrimCycle, TrimFileError, load_trim, params_record
+from flapenv.cycles import DATA_DIR, SHIPPED, TrimCycle, TrimFileError, load_trim, params_record
 
 __all__ = ["GRID_STEPS", "AMPLITUDE_CYCLES", "flier_of", "solve_trim", "trim_for", "trim_key", "mismatch", "cache_dir", "main"]
 
@@ -74,7 +74,7 @@ def _check_params(name, params):
 
 
 def trim_key(name: str, params, inputs: Optional[dict] = None) -> dict:
-    """The parameter record a cycle is identified by (:func:`flapenv.trim.params_record`).
+    """The parameter record a cycle is identified by (:func:`flapenv.cycles.params_record`).
 
     The bird's shoulder flapping amplitude is an unknown of its level-flight solve (a trim
     input), so with ``inputs`` (the cycle's) it is recorded at the solved value
@@ -137,16 +137,16 @@ def solve_trim(name: str, params=None) -> TrimCycle:
     params = _default_params(name) if params is None else params
     _check_params(name, params)
     if name == "hawkmoth":
-        from flapenv.analyses.hawkmoth import hover_trim_cycle
+        from flapenv.studies.hawkmoth import hover_trim_cycle
 
         return hover_trim_cycle(params, n_steps=GRID_STEPS["hawkmoth"])
     if name in AMPLITUDE_CYCLES:
-        from flapenv.analyses.bird import bird_amplitude_cycle
+        from flapenv.studies.bird import bird_amplitude_cycle
 
         # continuation from the level cycle of the same parameters (shipped, cached or solved)
         level = trim_for("bird", params, verbose=False)
         return bird_amplitude_cycle(AMPLITUDE_CYCLES[name], params, n_steps=GRID_STEPS[name], x_guess=level.x[0])
-    from flapenv.analyses.bird import bird_trim_cycle
+    from flapenv.studies.bird import bird_trim_cycle
 
     return bird_trim_cycle(params, n_steps=GRID_STEPS["bird"])
 
@@ -205,7 +205,7 @@ def trim_for(name: str, params=None, *, solve: bool = True, verbose: bool = True
 def main(argv=None):
     import argparse
 
-    ap = argparse.ArgumentParser(prog="python -m flapenv.analyses.trim",
+    ap = argparse.ArgumentParser(prog="python -m flapenv.trimming",
                                  description="Show, re-solve or regenerate the shipped trim cycles.")
     ap.add_argument("--regenerate", action="store_true", help="re-solve and overwrite flapenv/data/*_trim.npz")
     ap.add_argument("names", nargs="*", metavar="name", help=f"any of {', '.join(GRID_STEPS)} (default: all)")

@@ -6,9 +6,10 @@ the model parameters it was solved for, and the *periodic Floquet basis*
 ``P(t) = Φ(t, 0) V exp(−Λ t)`` in which a small deviation ``δx(t) = P(t) c(t)`` has coordinates
 that evolve as ``c_i(t) = c_i(0) exp(λ_i t)``.
 
-This module is the data type and its (validated) loading only. Solving, the on-disk cache of
-cycles for non-default parameters and regeneration of the shipped files live beside the
-analyses: :mod:`flapenv.analyses.trim` (``python -m flapenv.analyses.trim --regenerate``).
+This module is the data type and its (validated) loading only; ``python -m flapenv.cycles`` shows
+the shipped cycles. Solving, the on-disk cache of cycles for non-default parameters and
+regeneration of the shipped files live in :mod:`flapenv.trimming`
+(``python -m flapenv.trimming --regenerate``).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numpy as np
 
 DATA_DIR = Path(__file__).parent / "data"
 #: The command that regenerates the shipped files (named in every load error).
-REGENERATE = "python -m flapenv.analyses.trim --regenerate"
+REGENERATE = "python -m flapenv.trimming --regenerate"
 #: Largest accepted relative periodicity residual |x(T) − x(0)| / max|x| of a loaded cycle.
 PERIODICITY_TOL = 1e-6
 
@@ -234,7 +235,7 @@ def load_trim(name: str) -> TrimCycle:
 def main(argv=None):
     import argparse
 
-    ap = argparse.ArgumentParser(prog="python -m flapenv.trim",
+    ap = argparse.ArgumentParser(prog="python -m flapenv.cycles",
                                  description=f"Show the shipped trim cycles (regenerate: `{REGENERATE}`).")
     ap.add_argument("names", nargs="*", metavar="name", help=f"any of {', '.join(SHIPPED)} (default: all)")
     args = ap.parse_args(argv)
