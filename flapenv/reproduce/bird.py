@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flapenv.analyses import bird as B
+from flapenv.studies import bird as B
 
 from .common import Row
 

@@ -1,7 +1,7 @@
 """Reproduction of Hassan & Taha (2019) §4 for the three-DOF hawkmoth (both θ-row variants).
 
 ``python -m flapenv.reproduce hawkmoth [--json PATH] [--figures DIR]``. The analyses live in
-:mod:`flapenv.analyses.hawkmoth`; this module runs them, compares with the paper's numbers
+:mod:`flapenv.studies.hawkmoth`; this module runs them, compares with the paper's numbers
 (spec §10) and draws the paper's Fig. 7 (hover orbit) and Fig. 8 (averaged eigenvalues vs
 Floquet exponents).
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flapenv.analyses import hawkmoth as ha
+from flapenv.studies import hawkmoth as ha
 from flapenv.models.hawkmoth import HawkmothParams
 
 from .common import Row
@@ -86,7 +86,7 @@ def analyse_variant(name, progress_update=None, fast=False):
     """All analyses for one θ-row variant (``"paper"`` or ``"consistent"``).
 
     Returns ``(data, objects)``: the JSON-able dict of ``variants.<name>`` and the analysis
-    objects (``p``, ``ex``, ``tr`` — :class:`~flapenv.analyses.hawkmoth.AveragedAnalysis`;
+    objects (``p``, ``ex``, ``tr`` — :class:`~flapenv.studies.hawkmoth.AveragedAnalysis`;
     ``orb``, ``orb0``, ``hf`` — shooting results; ``ref`` — DOP853 reference). ``fast`` skips the
     RK4 step-convergence study.
     """
