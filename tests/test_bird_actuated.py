@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 
 from flapenv.models.bird import (
-    ActuatedBird,
     BirdFlier,
     BirdModel,
     BirdParams,
@@ -337,12 +336,6 @@ def test_pickle_round_trip(bird):
     np.testing.assert_array_equal(b2.f(0.05, X_REF), bird.f(0.05, X_REF))
 
 
-def test_deprecated_actuated_bird_alias(bird):
-    with pytest.warns(DeprecationWarning, match="BirdFlier"):
-        old = ActuatedBird(BirdParams())
-    X = _states(3, seed=14)
-    np.testing.assert_array_equal(
-        old.f(0.05, X, [41.0, 43.0, 45.0], -0.055, [1.0, 0.5], 1.1, 0.9),
-        bird.f(0.05, X, _u([41.0, 43.0, 45.0], -0.055), wind=[1.0, 0.5], mods=Mods(1.1, 0.9)))
-    res = bird.advance([0.0], X[:1], None, bird.grid_step, 1)
+def test_advance_returns_an_advance_result(bird):
+    res = bird.advance([0.0], _states(1, seed=14), None, bird.grid_step, 1)
     assert isinstance(res, AdvanceResult)

@@ -27,8 +27,6 @@ from flapenv.models.bird import (
     WingParams,
     fixed_frame_velocities,
     get_model,
-    jacobian,
-    vector_field,
 )
 from flapenv.models.bird.lifting_line import (
     _smooth_triggers,
@@ -433,13 +431,22 @@ def test_jacobian_parity_modes(parity):
 
 
 def test_uniform_interface():
+    from flapenv.models import bird as B
+    from flapenv.models.protocol import Flier, FlierField
+
     p = BirdParams()
     m = get_model(p)
     assert get_model(p) is m and get_model(m) is m
+    assert isinstance(m, Flier)
     x = np.array([[16.0, 0.5, 0.1, 0.01], [17.0, 0.0, -0.1, 0.05]])
+    field = FlierField(m)
+    np.testing.assert_array_equal(field.f(0.02, x), m.f(0.02, x))
+    np.testing.assert_array_equal(FlierField().f(0.02, x, m), m.f(0.02, x))
+    np.testing.assert_array_equal(field.dfdx(0.02, x, m), m.dfdx(0.02, x))
+    np.testing.assert_array_equal(m.f(0.02, x, m.u_nominal), m.f(0.02, x))
+    with pytest.warns(DeprecationWarning, match="FlierField"):
+        vector_field = B.vector_field
     np.testing.assert_array_equal(vector_field(0.02, x, p), m.f(0.02, x))
-    np.testing.assert_array_equal(vector_field(0.02, x, None), m.f(0.02, x))
-    np.testing.assert_array_equal(jacobian(0.02, x, m), m.dfdx(0.02, x, p))
     U, W = fixed_frame_velocities(x)
     np.testing.assert_allclose(U, x[:, 0] * np.cos(x[:, 3]) + x[:, 1] * np.sin(x[:, 3]))
     np.testing.assert_allclose(np.hypot(U, W), np.hypot(x[:, 0], x[:, 1]))

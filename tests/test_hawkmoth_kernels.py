@@ -98,13 +98,11 @@ def test_field_vs_oracle(p):
     fl = HawkmothFlier(p)
     wind = np.stack([rng.normal(size=n), wg], -1)  # forward component ignored
     got = fl.f(t, x, np.stack([U1, U2], -1), wind=wind, mods=Mods(ms, Is))
-    legacy = hm.f_env(t, x, p, U1, U2, w_gust=wg, mass_scale=dm, inertia_scale=dI)
     plain, plain_o = hm.f(t, x, p, U=(U1, U2)), oracle.field(t, x, p, U1, U2)
     err = max(max_rel(got, want), max_rel(plain, plain_o))
     print(f"\n{p.theta_row}/{p.sign_mode}: field max rel. difference vs oracle {err:.2e} "
           f"(bitwise equal: {np.mean(got == want):.2%} of entries)")
     assert err <= 1e-13
-    assert np.array_equal(got, legacy)
     assert np.array_equal(got[:, :3], x[:, 3:])
     # Z, Y, f_tau, eom, frozen sigma
     sig = np.where(rng.uniform(size=n) < 0.5, -1.0, 1.0)

@@ -9,7 +9,8 @@ import pytest
 from scipy.integrate import quad, solve_ivp
 
 from flapenv.models import hawkmoth as hm
-from flapenv.models.hawkmoth import HawkmothParams
+from flapenv.models.hawkmoth import HawkmothFlier, HawkmothParams
+from flapenv.models.protocol import Mods
 
 P_PAPER = HawkmothParams()
 P_CONS = HawkmothParams(theta_row="consistent")
@@ -450,7 +451,7 @@ def test_bad_types_and_shapes_raise():
 
 
 # --------------------------------------------------------------------------------------------
-# Environment-facing field f_env (per-member torques, gust, mass / inertia perturbations)
+# The flier's environment extras (per-member torques, vertical gust, mass / inertia scales)
 # --------------------------------------------------------------------------------------------
 
 
@@ -463,18 +464,25 @@ def _env_batch(n=7, seed=11):
     return rng, x, t, U1, U2
 
 
+def _gust(wg):
+    """(forward, down) wind with vertical gust ``wg`` (the hawkmoth ignores the forward part)."""
+    wg = np.asarray(wg, dtype=float)
+    return np.stack([np.zeros_like(wg), wg], axis=-1)
+
+
 @pytest.mark.parametrize("p", [P_PAPER, P_CONS], ids=["paper", "consistent"])
-def test_f_env_zero_extras_equals_f(p):
+def test_flier_zero_extras_equals_f(p):
     _, x, t, U1, U2 = _env_batch()
     z = np.zeros(x.shape[0])
+    fl, u = HawkmothFlier(p), np.stack([U1, U2], -1)
     ref = hm.f(t, x, p, U=(U1, U2))
-    assert np.array_equal(hm.f_env(t, x, p, U1, U2), ref)
-    assert np.allclose(hm.f_env(t, x, p, U1, U2, w_gust=z, mass_scale=z, inertia_scale=z), ref,
+    assert np.array_equal(fl.f(t, x, u), ref)
+    assert np.allclose(fl.f(t, x, u, wind=_gust(z), mods=Mods(1.0 + z, 1.0 + z)), ref,
                        rtol=1e-14, atol=1e-12)
 
 
 @pytest.mark.parametrize("p", [P_PAPER, P_CONS], ids=["paper", "consistent"])
-def test_f_env_constant_gust_shifts_w_in_the_aerodynamics_only(p):
+def test_flier_constant_gust_shifts_w_in_the_aerodynamics_only(p):
     # direct computation: M q̈ = rhs(x) − Q_aero(x) + Q_aero(x with w − w_g) + e_φ τ, with the
     # separately generated generalized_aero_forces; ż = w stays inertial.
     _, x, t, U1, U2 = _env_batch()
@@ -486,32 +494,54 @@ def test_f_env_constant_gust_shifts_w_in_the_aerodynamics_only(p):
     rhs[:, 1] += hm.torque(t, U1, U2, p.omega)
     acc = np.linalg.solve(M, rhs[..., None])[..., 0]
     want = np.concatenate([x[:, 3:], acc], axis=1)
-    got = hm.f_env(t, x, p, U1, U2, w_gust=wg)
+    got = HawkmothFlier(p).f(t, x, np.stack([U1, U2], -1), wind=_gust(wg))
     assert np.allclose(got, want, rtol=1e-10, atol=1e-8)
     assert np.array_equal(got[:, 0], x[:, 3])
 
 
 @pytest.mark.parametrize("p", [P_PAPER, P_CONS], ids=["paper", "consistent"])
-def test_f_env_per_member_arrays_equal_scalar_loop(p):
+def test_flier_per_member_arrays_equal_scalar_loop(p):
     rng, x, t, U1, U2 = _env_batch()
     n = x.shape[0]
     wg, dm, dI = rng.normal(0, 0.5, n), rng.uniform(-0.2, 0.2, n), rng.uniform(-0.2, 0.2, n)
-    got = hm.f_env(t, x, p, U1, U2, w_gust=wg, mass_scale=dm, inertia_scale=dI)
+    fl, u = HawkmothFlier(p), np.stack([U1, U2], -1)
+    got = fl.f(t, x, u, wind=_gust(wg), mods=Mods(1.0 + dm, 1.0 + dI))
     for i in range(n):
         # independent route for the mass/inertia change: a modified parameter set (wing mass kept)
         q = dataclasses.replace(p, m_b=p.m_b * (1 + dm[i]), I_yb=p.I_yb * (1 + dI[i]),
                                 wing_mass_fraction=p.wing_mass_fraction / (1 + dm[i]))
-        one = hm.f_env(t[i], x[i], q, U1[i], U2[i], w_gust=wg[i])
+        one = HawkmothFlier(q).f(t[i], x[i], u[i], wind=_gust(wg[i]))
         assert np.allclose(got[i], one, rtol=1e-10, atol=1e-9)
-        assert np.allclose(got[i], hm.f_env(t[i], x[i], p, U1[i], U2[i], wg[i], dm[i], dI[i]), rtol=1e-13, atol=1e-11)
+        single = fl.f(t[i], x[i], u[i], wind=_gust(wg[i]), mods=Mods(1.0 + dm[i], 1.0 + dI[i]))
+        assert np.allclose(got[i], single, rtol=1e-13, atol=1e-11)
 
 
-def test_f_env_bad_shapes_raise():
+def test_flier_bad_shapes_raise():
     _, x, t, U1, U2 = _env_batch()
-    with pytest.raises(ValueError, match="w_gust"):
-        hm.f_env(t, x, P_PAPER, U1, U2, w_gust=np.zeros(3))
+    fl, u = HawkmothFlier(P_PAPER), np.stack([U1, U2], -1)
+    with pytest.raises(ValueError, match="wind"):
+        fl.f(t, x, u, wind=np.zeros((3, 2)))
     with pytest.raises(ValueError, match="mass_scale"):
-        hm.f_env(t, x, P_PAPER, U1, U2, mass_scale=np.nan)
+        fl.f(t, x, u, mods=Mods(np.nan, 1.0))
+
+
+def test_averaging_split_is_the_field_and_matches_the_functions():
+    """The AveragingFlier methods: f = Z + Y τ(t), the same numbers as the kernel functions."""
+    from flapenv.models.protocol import AveragingFlier
+
+    rng, x, t, U1, U2 = _env_batch(seed=5)
+    fl, u = HawkmothFlier(P_PAPER), np.stack([U1, U2], -1)
+    assert isinstance(fl, AveragingFlier)
+    Z, Y = fl.drift_and_input_field(x)
+    assert np.array_equal(Z, fl.drift(x)) and np.array_equal(Y, fl.input_field(x))
+    assert np.array_equal(Z, hm.Z(x, P_PAPER)) and np.array_equal(Y, hm.Y(x, P_PAPER))
+    assert np.allclose(Z + Y * fl.torque(t, u)[:, None], fl.f(t, x, u), rtol=1e-12, atol=1e-10)
+    sig = np.where(rng.uniform(size=len(x)) < 0.5, -1.0, 1.0)
+    assert np.array_equal(fl.drift_jacobian(x, sigma=sig), hm.dZdx(x, P_PAPER, sigma=sig))
+    assert np.array_equal(fl.input_field_jacobian(x), hm.dYdx(x, P_PAPER))
+    F, J, Yv = fl.f_dfdx_and_input_field(t[0], x[0], u[0])
+    F0, J0, Y0 = hm.f_dfdx(t[0], x[0], P_PAPER, U=(U1[0], U2[0]))
+    assert np.array_equal(F, F0) and np.array_equal(J, J0) and np.array_equal(Yv, Y0)
 
 
 def test_f_dfdx_matches_separate_calls():

@@ -17,7 +17,8 @@ from analysis import pullback, rk4, voc_average_two_harmonic, voc_coefficients
 from analysis.averaging import ad_brackets
 from flapenv.studies import hawkmoth as ha
 from flapenv.models import hawkmoth as hm
-from flapenv.models.hawkmoth import HawkmothParams
+from flapenv.models.hawkmoth import HawkmothFlier, HawkmothParams
+from flapenv.models.protocol import FlierField
 from flapenv.reproduce.common import jsonable
 from flapenv.reproduce.hawkmoth import PAPER, analyse_variant
 
@@ -299,7 +300,7 @@ def test_hover_trim_cycle_stays_on_grid():
     assert tc.x.shape == (481, 6) and tc.stm.shape == (481, 6, 6)
     U1 = tc.inputs["U1"]
     # zero action: one RK4 step of the env field per grid node reproduces the stored cycle
-    f = lambda t, x, _: hm.f_env(t, x, p, U1, 0.0)  # noqa: E731
+    f = FlierField(HawkmothFlier(p), (U1, 0.0)).f
     xs = rk4(f, tc.t[0], tc.x[0], tc.t[-1], 480, None, trajectory=True).xs
     assert np.allclose(xs, tc.x, rtol=0, atol=1e-8 * np.abs(tc.x).max())
     assert np.min(np.abs(tc.multipliers - 1)) < 1e-6

@@ -49,18 +49,23 @@ d_ac = ¾c − k (hinge line parallel to a straight trailing edge, spec §4.1); 
 I_z = I_x + I_y, products of inertia neglected, D = c̄ d̂ (paper App. D, spec §5.2); σ switch
 impulse-free (spec §2.2).
 
-API: :class:`HawkmothFlier` (the :class:`flapenv.models.protocol.Flier`: ``f``, ``f_and_dfdx``,
-the compiled RK4 ``advance``; inputs (U1, U2), vertical gust, multiplicative mass / inertia
-scales); :func:`Z`, :func:`Y`, :func:`ZY`, :func:`f` (harmonic torque), :func:`f_tau` (given
-torque), :func:`f_env` (legacy environment field: per-member torques, vertical gust, additive
-body mass / pitch inertia changes δ), :func:`eom_terms` (kernel on generic arithmetic, e.g.
-Taylor jets) and the exact Jacobians :func:`dZdx`, :func:`dYdx`, :func:`dfdx`, all batched over
-``x[..., 6]``;
-:func:`eom` (M, rhs); the single-body (servo-driven wing) model of spec §8.5
-(:func:`single_body_f`, :func:`single_body_dfdx`); :func:`torque`; :func:`energy` (T + V);
-:func:`aero_loads`, :func:`generalized_aero_forces`, :func:`section_kinematics`; and the sympy
-objects (:func:`symbolic_derivation`, :func:`symbolic_fields`) for exact Lie brackets. Every
-field function takes ``sigma=`` to freeze the stroke sign (e.g. ±1 for energy checks).
+API: :class:`HawkmothFlier` is the model every caller uses. It is the
+:class:`flapenv.models.protocol.Flier` (``f``, ``f_and_dfdx``, the compiled RK4 ``advance``;
+inputs (U1, U2), vertical gust, multiplicative mass / inertia scales) and the
+:class:`flapenv.models.protocol.AveragingFlier` (the split ``ẋ = Z(x) + Y(x) τ(t)``:
+``drift``, ``input_field``, their exact Jacobians, ``torque``, with a frozen stroke sign
+``sigma=``), plus what the hawkmoth studies need beyond that (``stroke_sign``, ``eom_terms`` on
+Taylor jets, ``f_dfdx_and_input_field`` for the variational equations, ``single_body_dfdx``).
+
+The module-level functions are the functional layer the flier is built on, kept for the tests
+(oracles and identities) and for code generation, not a second model API: :func:`ZY`,
+:func:`Z`, :func:`Y`, :func:`f`, :func:`f_tau`, :func:`dZdx`, :func:`dYdx`, :func:`dfdx`,
+:func:`f_dfdx` and :func:`eom` (compiled kernels, ``f(t, x, p, U=(U1, U2), sigma=None)``);
+:func:`eom_terms` (the generator's lambdified kernel on generic arithmetic); the single-body
+model of spec §8.5 (:func:`single_body_f`, :func:`single_body_dfdx`); :func:`torque`,
+:func:`sign_function`; :func:`energy` (T + V), :func:`aero_loads`,
+:func:`generalized_aero_forces`, :func:`section_kinematics`; and the sympy objects
+(:func:`symbolic_derivation`, :func:`symbolic_fields`) for exact Lie brackets.
 
 Evaluation. The numerical functions and :class:`HawkmothFlier` run compiled numba kernels
 (:mod:`flapenv.models._hawkmoth_numba`) on straight-line code generated from the sympy
@@ -99,7 +104,6 @@ __all__ = [
     "ZY",
     "f",
     "f_tau",
-    "f_env",
     "f_dfdx",
     "eom_terms",
     "dZdx",
@@ -974,67 +978,6 @@ def f(t, x, p=None, U=None, sigma=None):
     return _field_call(p, _state(x), sigma, t=t, U1=U1, U2=U2)
 
 
-def _per_member(v, shape, name):
-    """None or an array broadcastable to the batch shape (finite)."""
-    if v is None:
-        return None
-    a = np.asarray(v, dtype=float)
-    try:
-        np.broadcast_shapes(a.shape, shape)
-    except ValueError:
-        raise ValueError(f"{name} must broadcast to the batch shape {shape}, got shape {a.shape}") from None
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite")
-    return a
-
-
-def f_env(t, x, p=None, U1=None, U2=0.0, w_gust=None, mass_scale=None, inertia_scale=None):
-    """Vector field for the environments: :func:`f` with a vertical gust and per-member mass and
-    pitch-inertia perturbations, all batched.
-
-    Legacy name: new code uses :class:`HawkmothFlier` (``f``/``advance`` with ``wind`` and
-    ``mods``, where mass and inertia are **multiplicative** scales s = 1 + δ). Same compiled
-    kernel as :func:`f` and :class:`HawkmothFlier`.
-
-    Parameters
-    ----------
-    t : float or array_like
-        Time [s], broadcastable to ``x.shape[:-1]``.
-    x : array_like, shape (..., 6)
-        States [z, φ, θ, w, φ̇, θ̇].
-    p : HawkmothParams or None
-    U1, U2 : float or array_like
-        Torque amplitudes [N m] of τ = U1 cos ωt + U2 sin ωt, each broadcastable to the batch
-        (per-member values allowed); U1 = None → U†.
-    w_gust : float or array_like or None
-        Vertical gust speed [m/s], positive **down** (inertial z). The aerodynamics sees the
-        body heave velocity relative to the air, w − w_gust; inertia, gravity and the kinematic
-        row ż = w see the inertial w. This is exact for this model: w enters the right-hand side
-        only through Q_aero (f_c and Q_grav are w-free; M depends on q and σ only).
-    mass_scale : float or array_like or None
-        Relative body-mass change δ_m (legacy meaning, not a scale): m_b → m_b (1 + δ_m) (wing
-        mass unchanged), i.e. M11 = m_v + δ_m m_b and the weight m_v g + δ_m m_b g — the only
-        places m_v enters.
-    inertia_scale : float or array_like or None
-        Relative body pitch-inertia change δ_I (legacy meaning): I_yb → I_yb (1 + δ_I) (enters
-        M33 only).
-
-    Returns
-    -------
-    ndarray, shape (..., 6)
-        With all extras None/zero it equals :func:`f` (same kernel, same arithmetic).
-    """
-    p = _params(p)
-    x = _state(x)
-    shape = x.shape[:-1]
-    wg = _per_member(w_gust, shape, "w_gust")
-    dm = _per_member(mass_scale, shape, "mass_scale")
-    dI = _per_member(inertia_scale, shape, "inertia_scale")
-    if U1 is None:
-        U1 = p.U_dagger
-    return _field_call(p, x, None, t=t, U1=U1, U2=U2, w_gust=wg, d_mass=dm, d_inertia=dI)
-
-
 def eom_terms(p, sphi, cphi, sth, cth, w, phi_dot, theta_dot, sigma, derivatives=False):
     """Entries of M (9, row-major) and rhs (3) of M q̈ = rhs + e_φ τ from the kernel atoms.
 
@@ -1125,8 +1068,9 @@ class HawkmothFlier:
     States :data:`STATE_NAMES` ``[z, φ, θ, w, φ̇, θ̇]``; inputs ``u = (U1, U2)`` [N m], the
     amplitudes of the flap torque τ = U1 cos ωt + U2 sin ωt; ``u_nominal = (U†, 0)``.
     ``wind[..., 1]`` is the vertical gust [m/s, positive down]: the aerodynamics sees the
-    air-relative heave velocity w − w_gust, inertia, gravity and ż = w the inertial w (see
-    :func:`f_env`). The forward component ``wind[..., 0]`` is ignored: the model restrains forward
+    air-relative heave velocity w − w_gust, inertia, gravity and ż = w the inertial w (exact for
+    this model: w enters the right-hand side only through the aerodynamic generalised forces;
+    the Coriolis terms and gravity are w-free and M depends on q and σ only). The forward component ``wind[..., 0]`` is ignored: the model restrains forward
     motion. ``mods``: multiplicative body-mass and pitch-inertia scales
     (:class:`~flapenv.models.protocol.Mods`; m_b → s m_b with the wing mass unchanged, i.e.
     M11 += (s − 1) m_b and the weight += (s − 1) m_b g; I_yb → s I_yb, M33 += (s − 1) I_yb),
@@ -1284,6 +1228,55 @@ class HawkmothFlier:
         _nb().advance_batch(row, mode, x, t0, u, h, n_steps, wind, mass_scale - 1.0, inertia_scale - 1.0, C, K,
                             xo, ok)
         return xo, ok
+
+    # ------------------------------------------------------------------ averaging split
+    # (flapenv.models.protocol.AveragingFlier: ẋ = Z(x) + Y(x) τ(t), τ = U1 cos ωt + U2 sin ωt)
+    def drift(self, x, *, sigma=None) -> np.ndarray:
+        """Drift field Z(x) = [q̇; M⁻¹ rhs], shape (..., 6); ``sigma``: frozen stroke sign σ
+        (broadcastable to the batch, e.g. ±1) instead of σ(φ̇) of ``params.sign_mode``."""
+        return ZY(x, self.params, sigma)[0]
+
+    def input_field(self, x, *, sigma=None) -> np.ndarray:
+        """Input field Y(x) = [0; M⁻¹ e_φ], shape (..., 6) (the flapping flow's generator)."""
+        return ZY(x, self.params, sigma)[1]
+
+    def drift_and_input_field(self, x, *, sigma=None):
+        """(Z(x), Y(x)), each (..., 6), from one kernel pass."""
+        return ZY(x, self.params, sigma)
+
+    def drift_jacobian(self, x, *, sigma=None) -> np.ndarray:
+        """Exact ∂Z/∂x, shape (..., 6, 6) (through σ(φ̇) too unless ``sigma`` is frozen)."""
+        return dZdx(x, self.params, sigma)
+
+    def input_field_jacobian(self, x, *, sigma=None) -> np.ndarray:
+        """Exact ∂Y/∂x, shape (..., 6, 6)."""
+        return dYdx(x, self.params, sigma)
+
+    def torque(self, t, u=None):
+        """Flap torque τ(t) = U1 cos ωt + U2 sin ωt [N m] for ``u = (U1, U2)`` (None: U†, 0)."""
+        U1, U2 = self.u_nominal if u is None else np.moveaxis(np.asarray(u, dtype=float), -1, 0)
+        return torque(t, U1, U2, self.params.omega)
+
+    def f_dfdx_and_input_field(self, t, x, u=None):
+        """(f (..., 6), ∂f/∂x (..., 6, 6), Y (..., 6)) from one kernel evaluation, f evaluated
+        as Z + Y τ (equal to :meth:`f` to rounding): the variational equations with respect to
+        the state and to a torque amplitude in one call. ``u`` as in :meth:`f`."""
+        x, cols = self._cols(t, x, u, None, None)
+        J, F, Yv = _jac_call(self.params, x, None, 0, **cols)
+        return F, J, Yv
+
+    def stroke_sign(self, phi_dot):
+        """σ(φ̇) and dσ/dφ̇ of ``params.sign_mode`` (smoothed h = (2/π) atan(n φ̇), or sign)."""
+        return sign_function(phi_dot, self.params)
+
+    def eom_terms(self, sphi, cphi, sth, cth, w, phi_dot, theta_dot, sigma, derivatives=False):
+        """The 12 entries of M and rhs on any arithmetic (e.g. Taylor jets), see :func:`eom_terms`."""
+        return eom_terms(self.params, sphi, cphi, sth, cth, w, phi_dot, theta_dot, sigma, derivatives)
+
+    def single_body_dfdx(self, t, x_sb, *, phi_mean: float = 0.0, phi_amp=None) -> np.ndarray:
+        """Exact Jacobian of the servo-driven single-body model (spec §8.5), see
+        :func:`single_body_dfdx`."""
+        return single_body_dfdx(t, x_sb, self.params, phi_mean=phi_mean, phi_amp=phi_amp)
 
     def _zero_wind(self, n, n_steps):
         z = getattr(self, "_zw", None)

@@ -1,4 +1,4 @@
-"""The one flier protocol that environments, analyses and controllers use.
+"""The one flier protocol that environments, studies and controllers use.
 
 A *flier* is a time-periodic, control-affine-or-not vector field with named states and inputs,
 implemented by :class:`flapenv.models.hawkmoth.HawkmothFlier` and
@@ -19,6 +19,11 @@ Conventions shared by every flier
   ``inertia_scale`` are **multiplicative** scales of the body mass and pitch inertia (1 = nominal).
 * Non-finite states never raise: ``f`` returns non-finite derivatives for those members, and
   ``advance`` freezes a member at its last finite state and reports it in ``ok``.
+
+Beyond :class:`Flier`: :class:`AveragingFlier` is the split ``ẋ = Z(x) + Y(x) τ(t)`` of a flier
+driven by one periodic input, what vibrational averaging needs (the hawkmoth); :class:`FlierField`
+is the one adapter from a flier to the generic ``f(t, x, p)`` / ``dfdx(t, x, p)`` contract of
+:mod:`analysis` (shooting, continuation, averaging, linearisation).
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Flier", "Mods", "AdvanceResult", "as_mods", "batch_inputs"]
+__all__ = ["Flier", "AveragingFlier", "FlierField", "Mods", "AdvanceResult", "as_mods", "batch_inputs"]
 
 
 @dataclass(frozen=True)
@@ -130,6 +135,107 @@ class Flier(Protocol):
         """:meth:`advance` without argument checks (the environments' hot loop): every array
         float64 and C-contiguous, ``t0`` (N,), ``x`` (N, n), ``u`` (N, n_u), ``wind``
         (N, n_steps, 2) or None, ``mass_scale``/``inertia_scale`` (N,); returns ``(x, ok)``."""
+
+
+@runtime_checkable
+class AveragingFlier(Flier, Protocol):
+    """A flier driven by one periodic input, ``ẋ = Z(x) + Y(x) τ(t)``, with the two fields apart.
+
+    Vibrational (VOC) averaging treats the input field Y as the *flapping flow* (its flow
+    ``φ^Y_s`` moves the state along the stroke) and pulls the drift Z back along it; the
+    averaged field is the cycle mean of ``(Dφ^Y_s)⁻¹ Z(φ^Y_s(x))`` at ``s = ∫ τ``. Everything is
+    batched over ``x[..., n]``. ``sigma``: a frozen stroke sign (array broadcastable to the
+    batch, e.g. ±1) in place of the flier's own sign function of the state, or None.
+    """
+
+    def drift(self, x, *, sigma=None) -> np.ndarray:
+        """The drift (input-free) field Z(x), shape ``(..., n)``."""
+
+    def input_field(self, x, *, sigma=None) -> np.ndarray:
+        """The input field Y(x) (the field one unit of τ adds), shape ``(..., n)``."""
+
+    def drift_and_input_field(self, x, *, sigma=None):
+        """(Z(x), Y(x)) from one kernel evaluation."""
+
+    def drift_jacobian(self, x, *, sigma=None) -> np.ndarray:
+        """∂Z/∂x, shape ``(..., n, n)``."""
+
+    def input_field_jacobian(self, x, *, sigma=None) -> np.ndarray:
+        """∂Y/∂x, shape ``(..., n, n)``."""
+
+    def torque(self, t, u=None):
+        """The input τ(t) for inputs ``u`` (None: :attr:`u_nominal`), broadcast over ``t``."""
+
+
+class FlierField:
+    """A flier as the generic vector field ``f(t, x, p)`` / ``dfdx(t, x, p)`` of :mod:`analysis`.
+
+    The one adapter between the :class:`Flier` protocol and the numerics that know nothing of
+    fliers. What the third argument ``p`` means:
+
+    * ``None``: :attr:`flier` with the inputs ``u`` given here (None: its ``u_nominal``);
+    * a :class:`Flier`: that flier with its own ``u_nominal`` (e.g. a continuation whose
+      parameter builds a flier per value, ``make_p=lambda s: Flier(params(s))``);
+    * anything else: the inputs of :attr:`flier`, an array ``(..., n_u)`` or a sequence of
+      ``n_u`` components each broadcastable to the batch (e.g. ``(U1_per_member, U2)`` when a
+      shooting solves for one input).
+
+    ``dfdx`` comes from the flier's ``f_and_dfdx``; the ``f`` value of that same call is kept
+    and handed to the next ``f`` request with the *same* ``t``, ``x`` and ``p`` objects (a
+    variational integrator asks for both at every stage), so each stage costs one kernel call.
+
+    Parameters
+    ----------
+    flier : Flier or None
+        The flier for ``p`` = None or inputs (None: ``p`` must always be a flier).
+    u : array_like or None
+        Inputs for ``p`` = None.
+    wind, mods
+        Passed to every call (see :class:`Flier`).
+    """
+
+    def __init__(self, flier=None, u=None, *, wind=None, mods=None):
+        self.flier, self.u, self.wind, self.mods = flier, u, wind, mods
+        self._key = None
+        self._f = None
+        self._last = None
+
+    def _resolve(self, p):
+        if p is None:
+            return self.flier, self.u
+        if p is self._last:
+            return p, None
+        if not isinstance(p, (tuple, list, np.ndarray)) and isinstance(p, Flier):
+            self._last = p  # a continuation asks for the same flier many times in a row
+            return p, None
+        if self.flier is None:
+            raise TypeError(f"p must be a Flier (this field has no flier of its own), got {type(p).__name__}")
+        if isinstance(p, (tuple, list)):
+            p = np.stack(np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in p)), axis=-1)
+        return self.flier, p
+
+    def f(self, t, x, p=None) -> np.ndarray:
+        """dx/dt of the flier (see the class docstring for ``p``)."""
+        key = self._key
+        if key is not None and key[0] is t and key[1] is x and key[2] is p:
+            self._key = None
+            return self._f
+        flier, u = self._resolve(p)
+        return flier.f(t, x, u, wind=self.wind, mods=self.mods)
+
+    __call__ = f
+
+    def dfdx(self, t, x, p=None) -> np.ndarray:
+        """∂f/∂x of the flier, shape ``(..., n, n)`` (its ``f`` value kept for the next call)."""
+        flier, u = self._resolve(p)
+        fx, J = flier.f_and_dfdx(t, x, u, wind=self.wind, mods=self.mods)
+        self._key, self._f = (t, x, p), fx
+        return J
+
+    def f_and_dfdx(self, t, x, p=None):
+        """(dx/dt, ∂f/∂x) from one evaluation."""
+        flier, u = self._resolve(p)
+        return flier.f_and_dfdx(t, x, u, wind=self.wind, mods=self.mods)
 
 
 def check_state(x, n: int, names) -> np.ndarray:

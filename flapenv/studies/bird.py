@@ -21,8 +21,9 @@ Conventions
 
 Performance: everything that depends only on time and gait is cached per time instant by the
 model; :func:`prepared_model` builds those frames for exactly the stage times the shooting will
-visit (:func:`shooting_times`) in one vectorised pass, and :class:`FusedField` makes the
-variational route evaluate the loads and their derivatives in one kernel call per stage.
+visit (:func:`shooting_times`) in one vectorised pass, and the field adapter makes the
+variational route evaluate the loads and their derivatives in one kernel call per stage
+(:class:`flapenv.models.protocol.FlierField` with the prepared model as the shooting's ``p``).
 
 Public functions
 ----------------
@@ -50,6 +51,7 @@ import numpy as np
 
 from analysis import MeanCondition, ShootingResult, continue_orbits, floquet, shoot
 from flapenv.models.bird import BirdModel, BirdParams, fixed_frame_velocities, get_model
+from flapenv.models.protocol import FlierField
 
 __all__ = [
     "PAPER_GUESS",
@@ -60,7 +62,6 @@ __all__ = [
     "EIGVEC_PAPER",
     "shooting_times",
     "prepared_model",
-    "FusedField",
     "solve_cycle",
     "cycle_summary",
     "reference_cycle",
@@ -119,39 +120,8 @@ def prepared_model(params: Optional[BirdParams] = None, n_segments: int = 4,
     return model
 
 
-class FusedField:
-    """``f(t, x, p)`` and ``dfdx(t, x, p)`` for :func:`analysis.shoot` with ``p`` a model.
-
-    The variational integrator asks for ``dfdx`` and then ``f`` at the same stage states; with
-    the analytic stability matrix both come from one :meth:`BirdModel.f_and_dfdx` call (the
-    second request is answered from the first by identity of the arguments).
-    """
-
-    def __init__(self, mode: Optional[str] = None):
-        self.mode = mode
-        self._key = None
-        self._f = None
-
-    def dfdx(self, t, x, p=None):
-        model = get_model(p)
-        mode = model.params.aero.jacobian if self.mode is None else self.mode
-        if mode != "analytic":
-            return model.dfdx(t, x, mode=mode)
-        fx, A = model.f_and_dfdx(t, x)
-        self._key, self._f = (t, x, model), fx
-        return A
-
-    def f(self, t, x, p=None):
-        key = self._key
-        model = get_model(p)
-        if key is not None and key[0] is t and key[1] is x and key[2] is model:
-            self._key = None
-            return self._f
-        return model.f(t, x)
-
-
 def _shoot(model, x_guess, *, n_segments, n_steps, jac, tol, lam0, max_iter, **kw):
-    field = FusedField()
+    field = FlierField()  # p = the model (a Flier); f and the variational dfdx from one kernel call
     return shoot(field.f, model.period, x_guess, model, n_segments=n_segments, n_steps=n_steps,
                  dfdx=field.dfdx if jac == "variational" else None, jac=jac, tol=tol,
                  lam0=lam0, nu=LM_NU, max_iter=max_iter, **kw)
@@ -293,7 +263,7 @@ def level_flight(params: Optional[BirdParams] = None, A_guess_deg: float = 42.0,
     base = BirdParams() if params is None else params
     T = base.period
     times = shooting_times(T, n_segments, n_steps)
-    field = FusedField()
+    field = FlierField()  # p = make_p(theta), a prepared model
 
     def make_p(theta):
         return prepared_model(base.with_amplitude(math.degrees(float(theta[0]))), times=times)
@@ -332,7 +302,7 @@ def _continue(values, make_params, x_guess, *, n_segments, n_steps, tol, lam0, p
     values = np.asarray(values, float)
     T = make_params(values[0]).period
     times = shooting_times(T, n_segments, n_steps)
-    field = FusedField()
+    field = FlierField()  # p = make_p(theta), a prepared model
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -611,3 +581,13 @@ def bird_amplitude_cycle(amplitude_deg: float, params: Optional[BirdParams] = No
     }
     return TrimCycle.from_shooting("bird", res, {"A_sx": math.radians(float(amplitude_deg)), "r_sh_z": p.r_sh_z},
                                    meta, n_nodes=int(n_steps))
+
+
+def __getattr__(name):
+    if name == "FusedField":  # the bird-only field adapter, now the one flier adapter
+        import warnings
+
+        warnings.warn("flapenv.studies.bird.FusedField is deprecated; use "
+                      "flapenv.models.protocol.FlierField", DeprecationWarning, stacklevel=2)
+        return FlierField
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

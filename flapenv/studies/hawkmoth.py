@@ -23,7 +23,7 @@ VOC pullback is ``F(x, s) = (Dφ^Y_s)⁻¹ Z(φ^Y_s(x))`` at ``s = Φ(t)`` and t
   prints 31; kept as the parameter ``k3``). The brackets are the s-derivatives of the pullback at
   s = 0, ``ad^k_Y Z = ∂^k_s F(x, 0)``, computed **exactly** by Taylor-mode automatic
   differentiation (:class:`Jet`, truncated power series in s): the flow is a Picard iteration on
-  series, the model's polynomial kernel (:func:`flapenv.models.hawkmoth.eom_terms`) is evaluated
+  series, the model's polynomial kernel (:meth:`HawkmothFlier.eom_terms`) is evaluated
   on series, σ = (2/π) atan(n φ̇) by the series recurrence of atan. No finite differences; checked
   against ``[Y,Z] = Z'Y − Y'Z`` with the exact Jacobians and against sympy's symbolic brackets.
 
@@ -51,8 +51,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import OptimizeResult
 
 from analysis import FixedCondition, shoot, trim as _trim, linearize as _linearize
-from flapenv.models import hawkmoth as hm
-from flapenv.models.hawkmoth import HawkmothParams
+from flapenv.models.hawkmoth import HawkmothFlier, HawkmothParams
+from flapenv.models.protocol import FlierField
 
 __all__ = [
     "Jet",
@@ -254,10 +254,11 @@ def _pullback_jets(x, p, order):
     th = x[..., 2] + p.beta_b
     atoms = (np.sin(x[..., 1]), np.cos(x[..., 1]), np.sin(th), np.cos(th))
     v0 = [Jet.const(x[..., i], K) for i in (3, 4, 5)]
+    flier = HawkmothFlier(p)
 
     def kernel(v, derivatives):
         sig = _sigma_jet(v[1], p)
-        ent = hm.eom_terms(p, *atoms, v[0], v[1], v[2], sig, derivatives=derivatives)
+        ent = flier.eom_terms(*atoms, v[0], v[1], v[2], sig, derivatives=derivatives)
         return [_as_jet(e, K, shape) for e in ent]
 
     def y_of(ent):
@@ -309,7 +310,7 @@ def brackets(x, p=None, order: int = 3):
     if not (isinstance(order, (int, np.integer)) and order >= 0):
         raise ValueError(f"order must be an integer >= 0, got {order!r}")
     if order == 0:
-        return hm.Z(x, p)[None]
+        return HawkmothFlier(p).drift(x)[None]
     F = _pullback_jets(x, p, int(order))
     return np.stack([f.derivatives() for f in F], axis=-1)
 
@@ -364,6 +365,7 @@ class _FlowTables:
 
     def __init__(self, x, p, u_max, order):
         self.p, self.m = p, order
+        self.flier = HawkmothFlier(p)
         B = x.shape[0]
         n = p.n
         L = max(1, int(math.ceil(math.log2(max(u_max * n, 2.0)))))
@@ -375,7 +377,7 @@ class _FlowTables:
         self.hw = 0.5 * (self.bps[1:] - self.bps[:-1])
         tk, wk = np.polynomial.legendre.leggauss(order)
         U = self.mid[:, None] + self.hw[:, None] * tk  # (P, m)
-        sig = hm.sign_function(U, p)[0]
+        sig = self.flier.stroke_sign(U)[0]
         xq = np.zeros((B, P, order, 6))
         xq[..., 1] = x[:, 1, None, None]
         xq[..., 2] = x[:, 2, None, None]
@@ -389,9 +391,8 @@ class _FlowTables:
         self.C = cum - cum[:, self.i0: self.i0 + 1, :]  # ∫_0^{b_j}, (B, P+1, 9)
 
     def _integrands(self, xq, sig):
-        p = self.p
-        y = hm.Y(xq, p, sigma=sig)[..., 3:]
-        dy = hm.dYdx(xq, p, sigma=sig)[..., 3:, 1:3]  # ∂y/∂(φ, θ) at fixed σ
+        y = self.flier.input_field(xq, sigma=sig)[..., 3:]
+        dy = self.flier.input_field_jacobian(xq, sigma=sig)[..., 3:, 1:3]  # ∂y/∂(φ, θ) at fixed σ
         g = y[..., 1]
         gq = dy[..., 1, :]
         G = np.empty(xq.shape[:-1] + (_N_INTEGRANDS,))
@@ -447,7 +448,7 @@ def _flow_extent(x, p, s_abs_max):
     """Bound on |u| reached by the Y-flow over |s| <= s_abs_max (g at σ = −1, 0, 1)."""
     xs = np.repeat(x[:, None, :], 3, axis=1)
     sig = np.broadcast_to(np.array([-1.0, 0.0, 1.0]), xs.shape[:-1])
-    g = hm.Y(xs, p, sigma=sig)[..., 4]
+    g = HawkmothFlier(p).input_field(xs, sigma=sig)[..., 4]
     return float(np.max(np.abs(x[:, 4]) + 1.25 * s_abs_max * np.max(np.abs(g), axis=1)) + 2.0 / p.n)
 
 
@@ -472,9 +473,10 @@ def _assemble_pullback(x, p, tab, u, idx):
     xs[..., 3] = x[:, None, 3] + D[..., 1]
     xs[..., 4] = u
     xs[..., 5] = x[:, None, 5] + D[..., 2]
-    Zs, Ys = hm.ZY(xs, p)
+    flier = HawkmothFlier(p)
+    Zs, Ys = flier.drift_and_input_field(xs)
     a, y = Zs[..., 3:], Ys[..., 3:]
-    y0 = hm.Y(x, p)[:, None, 3:]
+    y0 = flier.input_field(x)[:, None, 3:]
     g, g0 = y[..., 1], y0[..., 1]
     Pq, R1, R3 = D[..., 3:5], D[..., 5:7], D[..., 7:9]
     Jq_w = y[..., 0, None] * Pq + R1
@@ -711,7 +713,7 @@ def averaged_analysis(p=None, method: str = "exact", gauge: str = "U2=0", U2=Non
     xt, ut = np.asarray(sol.x, float), np.asarray(sol.u, float)
     eps = np.concatenate([FD_STEPS, [1e-6 * Ud, 1e-6 * Ud]])
     A, B = _linearize(fbar, xt, ut, eps=eps)
-    Ad = hm.dZdx(xt, p)
+    Ad = HawkmothFlier(p).drift_jacobian(xt)
     res = fbar(xt, ut)
     ev = np.linalg.eigvals(A).astype(complex)
     ev = ev[np.lexsort((-ev.imag, -ev.real))]
@@ -759,7 +761,7 @@ def _flap_guess(p, U2, lift_margin=1.06):
     """
     w = p.omega
     A = lift_margin * p.flap_rate_balance
-    acc = hm.f(0.0, np.array([0.0, 0.0, 0.0, 0.0, A, 0.0]), p, U=(0.0, 0.0))[4]
+    acc = HawkmothFlier(p).f(0.0, np.array([0.0, 0.0, 0.0, 0.0, A, 0.0]), (0.0, 0.0))[4]
     c = (8.0 / (3.0 * math.pi)) * max(-acc * p.I_F / A**2, 0.0) * A
     Z = complex(c, p.I_F * w)  # flap impedance: τ̂ = Z φ̇̂
     UR = A * abs(Z)
@@ -801,11 +803,9 @@ def hover_orbit(p=None, U2=None, n_steps: int = 480, x_guess=None, U1_guess=None
         x_guess = xg if x_guess is None else x_guess
         U1_guess = U1g if U1_guess is None else U1_guess
 
-    def f(t, x, U):
-        return hm.f(t, x, p, U=U)
-
+    # the shooting's parameter is the torque pair (U1 per member, U2)
     res = shoot(
-        f, p.period, x_guess, n_segments=n_segments, n_steps=n_steps, jac="fd",
+        FlierField(HawkmothFlier(p)).f, p.period, x_guess, n_segments=n_segments, n_steps=n_steps, jac="fd",
         theta0=[U1_guess], make_p=lambda th: (th[..., 0], U2), conditions=[FixedCondition(0, 0.0)],
         scale=SCALE, theta_scale=[Ud], batched_theta=True, tol=tol, max_iter=max_iter,
     )
@@ -847,10 +847,11 @@ def hover_orbit_reference(p=None, U2=None, x_guess=None, U1_guess=None, rtol: fl
     x0[0] = 0.0
     U1 = float(U1_guess)
     atol = np.concatenate([1e-13 * SCALE, np.full(36, 1e-13), np.full(6, 1e-13 / Ud)])
+    flier = HawkmothFlier(p)
 
     def flow(x0, U1):
         def rhs(t, y):
-            fx, J, Yx = hm.f_dfdx(t, y[:6], p, U=(U1, U2))
+            fx, J, Yx = flier.f_dfdx_and_input_field(t, y[:6], (U1, U2))
             out = np.empty(48)
             out[:6] = fx
             out[6:42] = (J @ y[6:42].reshape(6, 6)).ravel()
@@ -946,7 +947,7 @@ def hover_trim_cycle(p=None, n_steps: int = 480):
 def single_body_jacobian(p=None, phi_mean: float = 0.0, n_samples: int = 4096):
     """Direct-averaged Jacobian of the servo-driven single-body model at θ = w = θ̇ = 0.
 
-    x_sb = [θ, w, θ̇]; the exact Jacobian :func:`flapenv.models.hawkmoth.single_body_dfdx` is
+    x_sb = [θ, w, θ̇]; the exact Jacobian :meth:`HawkmothFlier.single_body_dfdx` is
     averaged over one cycle by the periodic rectangle rule (its integrand is continuous: the
     stroke-sign factors appear as σφ̇ = |φ̇|). The pitch-stiffness entry (3, 1) is identically
     zero pointwise in time (at w = θ̇ = 0 the aerodynamic pitch moment does not depend on θ),
@@ -954,7 +955,7 @@ def single_body_jacobian(p=None, phi_mean: float = 0.0, n_samples: int = 4096):
     """
     p = _p(p)
     t = p.period * np.arange(n_samples) / n_samples
-    J = hm.single_body_dfdx(t, np.zeros((n_samples, 3)), p, phi_mean=phi_mean)
+    J = HawkmothFlier(p).single_body_dfdx(t, np.zeros((n_samples, 3)), phi_mean=phi_mean)
     return J.mean(axis=0)
 
 

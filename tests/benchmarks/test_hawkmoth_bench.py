@@ -1,7 +1,7 @@
 """Benchmarks of the hawkmoth analyses (``pytest -m bench -s tests/benchmarks/test_hawkmoth_bench.py``).
 
 Prints timings measured in one run (shared machines vary: compare ratios, not absolutes): the
-hover shooting + Floquet (goal ≤ 2 s), per-call costs of f, dfdx and f_env for 1 and 1024
+hover shooting + Floquet (goal ≤ 2 s), per-call costs of f, dfdx and the flier's f for 1 and 1024
 states, the exact averaged field and the exact brackets.
 """
 
@@ -12,7 +12,8 @@ import pytest
 
 from flapenv.studies import hawkmoth as ha
 from flapenv.models import hawkmoth as hm
-from flapenv.models.hawkmoth import HawkmothParams
+from flapenv.models.hawkmoth import HawkmothFlier, HawkmothParams
+from flapenv.models.protocol import Mods
 
 pytestmark = pytest.mark.bench
 
@@ -52,10 +53,12 @@ def test_vector_field_costs(n):
     wg, dm, dI = 0.3 * np.ones(n), 0.1 * np.ones(n), 0.1 * np.ones(n)
     tf = per_call(lambda: hm.f(t, x, P, U=(U1, U2)))
     tj = per_call(lambda: hm.dfdx(t, x, P, U=(U1, U2)), 20)
-    te0 = per_call(lambda: hm.f_env(t, x, P, U1, U2))
-    te = per_call(lambda: hm.f_env(t, x, P, U1, U2, w_gust=wg, mass_scale=dm, inertia_scale=dI))
-    print(f"\nN = {n}: f {tf * 1e6:.0f} µs, dfdx {tj * 1e6:.0f} µs, f_env (no extras) {te0 * 1e6:.0f} µs, "
-          f"f_env (gust + mass + inertia) {te * 1e6:.0f} µs  (ratio f_env/f = {te / tf:.2f})")
+    fl, u = HawkmothFlier(P), np.stack([U1, U2], -1)
+    wind, mods = np.stack([np.zeros(n), wg], -1), Mods(1.0 + dm, 1.0 + dI)
+    te0 = per_call(lambda: fl.f(t, x, u))
+    te = per_call(lambda: fl.f(t, x, u, wind=wind, mods=mods))
+    print(f"\nN = {n}: f {tf * 1e6:.0f} µs, dfdx {tj * 1e6:.0f} µs, flier f (no extras) {te0 * 1e6:.0f} µs, "
+          f"flier f (gust + mass + inertia) {te * 1e6:.0f} µs  (ratio flier/f = {te / tf:.2f})")
 
 
 def test_averaging_costs():

@@ -11,17 +11,19 @@ Quick start
 >>> xdot = model.f(0.0, [16.0, 0.5, 0.1, 0.01])
 >>> A = model.dfdx(0.0, [16.0, 0.5, 0.1, 0.01])          # (4, 4)
 
-Uniform interface for generic analysis code: ``vector_field(t, x, p)`` and ``jacobian(t, x, p)``
-with ``p`` a :class:`BirdParams`, a :class:`BirdModel` or None (bound methods ``model.f`` and
-``model.dfdx`` accept and ignore ``p``).
-
-Environments and controllers use :class:`BirdFlier`, the :class:`~flapenv.models.protocol.Flier`
-with per-member inputs u = (A_sx [rad], r_sh_z [m]), wind and mass/inertia scales, and the
-fixed-step RK4 loop in compiled code:
+Both classes are the :class:`~flapenv.models.protocol.Flier` (per-member inputs
+u = (A_sx [rad], r_sh_z [m]) defaulting to the parameter set's own, wind, mass/inertia scales,
+the fixed-step RK4 loop in compiled code). :class:`BirdFlier` is what environments and
+controllers fly (a time grid looked up by index); :class:`BirdModel` is the same flier for the
+studies (float-time tables shared across parameter sets, geometry, diagnostics, the authors'
+difference Jacobians). Generic numerics (``f(t, x, p)``) take either through
+:class:`~flapenv.models.protocol.FlierField`:
 
 >>> from flapenv.models.bird import BirdFlier
 >>> bird = BirdFlier()                                  # grid of 160 RK4 steps per period
 >>> res = bird.advance([0.0], [[16.0, 0.5, 0.1, 0.01]], bird.u_nominal, bird.grid_step, 80)
+>>> from flapenv.models.protocol import FlierField
+>>> field = FlierField(model)                           # field.f(t, x, p), field.dfdx(t, x, p)
 
 One physics: every load evaluation (both classes) runs in the compiled per-member kernel of
 :mod:`.kernel` (numba; rotation of the tabulated wing shape by the member's flapping angle,
@@ -35,6 +37,9 @@ feathers, edges), :mod:`.lifting_line` (resampling, smoothing, quarter-chord lin
 :mod:`.tables` (shape tables), :mod:`.kernel` (compiled physics), :mod:`.aero` (numpy geometry
 frames of the full merged line, for plotting and diagnostics), :mod:`.model`
 (:class:`BirdModel`), :mod:`.actuated` (:class:`BirdFlier`).
+
+Deprecated: ``vector_field``, ``jacobian``, ``loads`` (the former ``f(t, x, p)`` functions; use
+:class:`~flapenv.models.protocol.FlierField` or the model's methods).
 """
 
 from .params import (
@@ -54,15 +59,12 @@ from .model import (
     BirdModel,
     fixed_frame_velocities,
     get_model,
-    jacobian,
-    loads,
-    vector_field,
     wing_to_body,
 )
-from .actuated import ActuatedBird, BirdFlier, body_wind
+from .actuated import BirdFlier, body_wind
+from . import model as _model
 
 __all__ = [
-    "ActuatedBird",
     "AeroParams",
     "BirdFlier",
     "BirdGeometry",
@@ -79,8 +81,9 @@ __all__ = [
     "body_wind",
     "fixed_frame_velocities",
     "get_model",
-    "jacobian",
-    "loads",
-    "vector_field",
     "wing_to_body",
 ]
+
+
+def __getattr__(name):
+    return getattr(_model, name)  # the deprecated f(t, x, p) functions (they warn)

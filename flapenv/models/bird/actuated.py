@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import numbers
-import warnings
 
 import numpy as np
 
@@ -36,7 +35,7 @@ from .kernel import body_wind
 from .params import BirdParams
 from .tables import ShapeTables
 
-__all__ = ["BirdFlier", "body_wind", "A_SX_RANGE", "R_SH_Z_MAX", "ActuatedBird"]
+__all__ = ["BirdFlier", "body_wind", "A_SX_RANGE", "R_SH_Z_MAX"]
 
 #: Open interval of admissible flapping amplitudes A_sx [rad].
 A_SX_RANGE = (0.0, 0.5 * math.pi)
@@ -110,13 +109,17 @@ class BirdFlier:
                              f"spec §6.4), got {params.disc.n_ll}")
         self.params = params
         self._cache_size = _positive_int("cache_size", cache_size)
-        self._tables = ShapeTables(params, self._cache_size)
+        self._tables = self._make_tables(params, self._cache_size)
         self._par = _k.pack_params(params)
         self._u0 = np.array([params.gait.shoulder_z.amplitude, params.r_sh_z])
         self._grid = None  # (t0, h, n_grid) requested
         self._grid_built = False
         if n_grid is not None:
             self.set_grid(t0, n_grid, build=False)
+
+    @staticmethod
+    def _make_tables(params, cache_size):
+        return ShapeTables(params, cache_size)
 
     def __reduce__(self):
         g = self._grid
@@ -272,12 +275,25 @@ class BirdFlier:
         A, rz = self._inputs(x, u, bs, N)
         W, has_wind = self._wind(wind, bs, N)
         ms, Is = self._mods(mods, bs, N)
+        order = None
+        if N > 4 and np.any(slots[1:] < slots[:-1]):
+            # group equal slots (the kernel builds one geometry per run of equal slot and A_sx)
+            order = np.argsort(slots, kind="stable")
+            slots, X, A, rz, ms, Is = (a[order] for a in (slots, X, A, rz, ms, Is))
+            if has_wind:
+                W = W[order]
         F = np.empty((N, 4))
         L = np.empty((N, 3))
         J = np.empty((N if deriv else 1, 4, 4))
         dL = np.empty((N if deriv else 1, 3, 3))
         _k.f_batch(self._tables.arrays, self._par, slots, X, A, rz, ms, Is, W, has_wind, deriv,
                    F, J, L, dL)
+        if order is not None:
+            inv = np.empty_like(order)
+            inv[order] = np.arange(N)
+            F, L = F[inv], L[inv]
+            if deriv:
+                J, dL = J[inv], dL[inv]
         return bs, F, L, J, dL
 
     # ------------------------------------------------------------------ Flier API
@@ -308,6 +324,10 @@ class BirdFlier:
         stability matrix (spec §11), with the theta column a wind adds."""
         bs, F, _, J, _ = self._eval(t, x, u, wind, mods, True)
         return F.reshape(bs + (4,)), J.reshape(bs + (4, 4))
+
+    def dfdx(self, t, x, u=None, *, wind=None, mods=None) -> np.ndarray:
+        """df/dx (..., 4, 4) (see :meth:`f_and_dfdx`)."""
+        return self.f_and_dfdx(t, x, u, wind=wind, mods=mods)[1]
 
     def loads(self, t, x, u=None, *, wind=None) -> np.ndarray:
         """Body-axis aerodynamic loads (F_x' [N] forward, F_z' [N] down, M_y' [N m] nose-up),
@@ -457,42 +477,3 @@ class BirdFlier:
 
 def _rebuild(params, n_grid, t0, cache_size):
     return BirdFlier(params, n_grid=n_grid, t0=t0, cache_size=cache_size)
-
-
-# ---------------------------------------------------------------------------------------------
-# deprecated interface of earlier versions (degrees, positional actions)
-# ---------------------------------------------------------------------------------------------
-class ActuatedBird:
-    """Deprecated: use :class:`BirdFlier` (``u = (A_sx [rad], r_sh_z)``, ``wind``/``mods``
-    keywords). Kept as a thin wrapper: ``f(t, x, A_sx_deg, r_sh_z, wind, mass_scale,
-    inertia_scale)`` with the amplitude in degrees, on the same kernel."""
-
-    def __init__(self, params: BirdParams | None = None, cache_size: int = 2048, **_ignored):
-        warnings.warn("ActuatedBird is deprecated; use flapenv.models.bird.BirdFlier "
-                      "(A_sx in radians)", DeprecationWarning, stacklevel=2)
-        self.flier = BirdFlier(params, cache_size=cache_size)
-        self.params = self.flier.params
-
-    @property
-    def period(self) -> float:
-        return self.flier.period
-
-    def _u(self, A_sx, r_sh_z):
-        if A_sx is None and r_sh_z is None:
-            return None
-        A = self.flier.u_nominal[0] if A_sx is None else np.radians(np.asarray(A_sx, float))
-        rz = self.flier.u_nominal[1] if r_sh_z is None else np.asarray(r_sh_z, float)
-        A, rz = np.broadcast_arrays(A, rz)
-        return np.stack((A, rz), axis=-1)
-
-    def f(self, t, x, A_sx=None, r_sh_z=None, wind=None, mass_scale=None, inertia_scale=None):
-        mods = None
-        if mass_scale is not None or inertia_scale is not None:
-            mods = Mods(1.0 if mass_scale is None else mass_scale,
-                        1.0 if inertia_scale is None else inertia_scale)
-        return self.flier.f(t, x, self._u(A_sx, r_sh_z), wind=wind, mods=mods)
-
-    __call__ = f
-
-    def loads(self, t, x, A_sx=None, r_sh_z=None, wind=None):
-        return self.flier.loads(t, x, self._u(A_sx, r_sh_z), wind=wind)

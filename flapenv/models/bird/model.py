@@ -3,21 +3,24 @@
 State x = (u, w, q, theta): body-axis forward and downward velocity [m/s], pitch rate [rad/s]
 (nose-up positive), pitch angle [rad] (spec §2-3). Time t [s] sets the wing phase.
 
-:class:`BirdModel` is the compiled per-member kernel of :mod:`.kernel` with the parameter set's
-own flapping amplitude and shoulder offset, for analyses at arbitrary float times (shooting,
-Floquet, sweeps): its shape tables are cached per exact float time (``prefetch`` a known grid).
+:class:`BirdModel` is the :class:`~flapenv.models.bird.BirdFlier` for the studies at arbitrary
+float times (shooting, Floquet, sweeps): its shape tables are cached per exact float time and
+shared across parameter sets (``prefetch`` a known grid), with geometry and diagnostics.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..protocol import check_state
 from . import kernel as _k
+from .actuated import BirdFlier
 from .aero import Frame, FrameCache
 from .lifting_line import WingGeometry
 from .params import JACOBIAN_MODES, AeroParams, BirdParams
@@ -27,9 +30,6 @@ __all__ = [
     "BirdModel",
     "BirdGeometry",
     "get_model",
-    "vector_field",
-    "jacobian",
-    "loads",
     "fixed_frame_velocities",
     "wing_to_body",
 ]
@@ -148,12 +148,14 @@ class BirdGeometry:
         return np.eye(len(self.chord)) + self.half_ca0[:, None] * (self.K @ self.Bmat)
 
 
-_NO_WIND = np.zeros((1, 2))
+class BirdModel(BirdFlier):
+    """The :class:`BirdFlier` configured for the studies: no time grid, shape tables cached per
+    exact float time and shared across parameter sets, plus diagnostics (geometry, per-element
+    details, load derivatives) and the stability-matrix modes of ``params.aero.jacobian``.
 
-
-class BirdModel:
-    """Longitudinal bird model: the compiled kernel (:mod:`.kernel`) with the parameter set's
-    flapping amplitude and shoulder offset, at arbitrary float times, batched over states.
+    It is a :class:`~flapenv.models.protocol.Flier` like every flier (``f``, ``f_and_dfdx``,
+    ``advance``, inputs u = (A_sx [rad], r_sh_z [m]) defaulting to the parameter set's own);
+    generic numerics take it through :class:`~flapenv.models.protocol.FlierField`.
 
     Parameters
     ----------
@@ -171,8 +173,6 @@ class BirdModel:
     tables (what depends only on time and gait, :mod:`.tables`) are cached per exact float time
     and shared by every parameter set with the same wing, gait up to the flapping amplitude,
     discretisation and lift slope (e.g. all points of an amplitude or stability-margin sweep).
-    Methods ``f``/``dfdx`` accept and ignore a third argument ``p`` so that the bound methods
-    satisfy the project's ``f(t, x, p)`` convention.
     """
 
     def __init__(self, params: BirdParams | None = None, cache_size: int = 2048):
@@ -182,17 +182,18 @@ class BirdModel:
             raise TypeError(f"params must be a BirdParams, got {type(params).__name__}")
         if isinstance(cache_size, bool) or not isinstance(cache_size, int) or cache_size < 1:
             raise ValueError(f"cache_size must be a positive int, got {cache_size!r}")
-        self.params = params
-        self._cache_size = cache_size
-        self._tables: ShapeTables = shared_tables(params, cache_size)
+        super().__init__(params, n_grid=None, cache_size=cache_size)
         self._frames = _shared_geometry(params)
-        self._par = _k.pack_params(params)
         self._A = params.gait.shoulder_z.amplitude
         b = params.body
         self._m, self._I, self._g = b.mass, b.I_yy, b.g
         self._rz = params.r_sh_z
 
     # ------------------------------------------------------------------ internals
+    @staticmethod
+    def _make_tables(params, cache_size) -> ShapeTables:
+        return shared_tables(params, cache_size)  # shared with other parameter sets: never a grid
+
     def __reduce__(self):
         # pickle the parameters only; the tables are rebuilt on demand in the new process
         return (BirdModel, (self.params, self._cache_size))
@@ -200,6 +201,11 @@ class BirdModel:
     def __repr__(self):
         return f"BirdModel(A_sx={self.params.amplitude_deg:g} deg, SM={self.params.SM:g}, " \
                f"circulation={self.params.aero.circulation!r})"
+
+    def set_grid(self, t0: float, n_grid: int, *, build: bool = True) -> None:
+        """Not available: the tables are shared with other parameter sets (use a
+        :class:`BirdFlier` for a grid)."""
+        raise ValueError("a BirdModel has no time grid (its tables are shared); use BirdFlier(n_grid=...)")
 
     def frame(self, t: float) -> Frame:
         """Cached geometry frame at ``t`` (full merged line, numpy; see :meth:`geometry`)."""
@@ -219,77 +225,11 @@ class BirdModel:
             raise ValueError("times must be finite")
         return self._tables.prefetch(t)
 
-    def cache_info(self) -> dict:
-        """Shape-table cache statistics (size, maxsize, hits, misses)."""
-        return self._tables.info()
-
     def clear_cache(self) -> None:
         self._tables.clear()
         self._frames.clear()
 
-    @staticmethod
-    def _check_x(x):
-        x = np.asarray(x, dtype=float)
-        if x.ndim == 0 or x.shape[-1] != 4:
-            raise ValueError(f"x must have shape (..., 4) = (u, w, q, theta), got {x.shape}")
-        return x
-
-    def _slots(self, t, bs):
-        """Table slots (N,) of the times ``t`` broadcast to the batch shape ``bs``."""
-        t_arr = np.asarray(t, dtype=float)
-        N = math.prod(bs)
-        if t_arr.ndim == 0:
-            tf = float(t_arr)
-            if not math.isfinite(tf):
-                raise ValueError(f"t must be finite, got {tf!r}")
-            return np.full(N, self._tables.slots(np.array([tf]))[0], dtype=np.intp)
-        try:
-            tb = np.broadcast_to(t_arr, bs).reshape(-1)
-        except ValueError:
-            raise ValueError(f"t with shape {t_arr.shape} is not broadcastable to x.shape[:-1] = "
-                             f"{bs}") from None
-        if not np.all(np.isfinite(tb)):
-            raise ValueError("t must be finite")
-        return self._tables.slots(tb)
-
-    def _eval(self, t, x, deriv):
-        """(F, L, J, dL) of states x at times t (J, dL None unless ``deriv``), shaped like x."""
-        bs = x.shape[:-1]
-        X = _k.as_arg(x.reshape(-1, 4))
-        N = len(X)
-        slots = _k.as_arg(self._slots(t, bs), np.int64)
-        order = None
-        if N > 4 and np.any(slots[1:] < slots[:-1]):  # group equal slots: one geometry each
-            order = np.argsort(slots, kind="stable")
-            slots, X = slots[order], X[order]
-        F = np.empty((N, 4))
-        L = np.empty((N, 3))
-        J = np.empty((N if deriv else 1, 4, 4))
-        dL = np.empty((N if deriv else 1, 3, 3))
-        A = np.full(N, self._A)
-        rz = np.full(N, self._rz)
-        one = np.ones(N)
-        _k.f_batch(self._tables.arrays, self._par, slots, X, A, rz, one, one, _NO_WIND, False,
-                   deriv, F, J, L, dL)
-        if order is not None:
-            inv = np.empty_like(order)
-            inv[order] = np.arange(N)
-            F, L = F[inv], L[inv]
-            if deriv:
-                J, dL = J[inv], dL[inv]
-        if not deriv:
-            return F.reshape(bs + (4,)), L.reshape(bs + (3,)), None, None
-        return (F.reshape(bs + (4,)), L.reshape(bs + (3,)), J.reshape(bs + (4, 4)),
-                dL.reshape(bs + (3, 3)))
-
-    # ------------------------------------------------------------------ public API
-    def loads(self, t, x) -> np.ndarray:
-        """Body-axis aerodynamic loads (F_x' [N] forward, F_z' [N] down, M_y' [N m] nose-up).
-
-        Returns an array of shape x.shape[:-1] + (3,). The loads do not depend on theta.
-        """
-        return self._eval(t, self._check_x(x), False)[1]
-
+    # ------------------------------------------------------------------ diagnostics
     def load_derivatives(self, t, x):
         """Loads and their exact derivatives w.r.t. (u, w, q).
 
@@ -300,14 +240,8 @@ class BirdModel:
         dL : ndarray (..., 3, 3)
             dL[..., i, j] = dL_i / d(u, w, q)_j.
         """
-        _, L, _, dL = self._eval(t, self._check_x(x), True)
-        return L, dL
-
-    def f(self, t, x, p=None) -> np.ndarray:
-        """State derivative dx/dt (spec §3), shape of ``x``. ``p`` is ignored."""
-        return self._eval(t, self._check_x(x), False)[0]
-
-    __call__ = f
+        bs, _, L, _, dL = self._eval(t, x, None, None, None, True)
+        return L.reshape(bs + (3,)), dL.reshape(bs + (3, 3))
 
     def details(self, t: float, x) -> dict:
         """Per-element intermediate quantities at one time for states x (N, 4) (diagnostics).
@@ -319,7 +253,7 @@ class BirdModel:
         (W frame), ``Fx_w`` (N,) spanwise total, ``passes`` (N,) parity iteration passes (None in
         direct mode), ``lever_arm`` (16, 3) from G, ``loads_body`` (N, 3).
         """
-        x = self._check_x(x)
+        x = check_state(x, 4, self.state_names)
         X = _k.as_arg(x.reshape(-1, 4))
         tf = float(t)
         if not math.isfinite(tf):
@@ -376,11 +310,14 @@ class BirdModel:
         J[..., 3, 2] = 1.0
         return J
 
-    def dfdx(self, t, x, p=None, *, mode: str | None = None) -> np.ndarray:
+    def dfdx(self, t, x, u=None, *, wind=None, mods=None, mode: str | None = None) -> np.ndarray:
         """Stability matrix A = df/dx, shape x.shape[:-1] + (4, 4), A[..., i, j] = df_i/dx_j.
 
         Parameters
         ----------
+        u, wind, mods
+            As in :meth:`f`; the difference modes take only the parameter set's own inputs
+            (``u``, ``wind`` and ``mods`` None).
         mode : {"analytic", "central", "parity"}, optional
             Overrides ``params.aero.jacobian``. ``"analytic"``: exact forward-mode derivative of
             the loads (the kernel's tangents, one batched evaluation). ``"central"``: central
@@ -391,9 +328,12 @@ class BirdModel:
         mode = self.params.aero.jacobian if mode is None else mode
         if mode not in JACOBIAN_MODES:
             raise ValueError(f"mode must be one of {JACOBIAN_MODES}, got {mode!r}")
-        x = self._check_x(x)
         if mode == "analytic":
-            return self._eval(t, x, True)[2]
+            return super().f_and_dfdx(t, x, u, wind=wind, mods=mods)[1]
+        if u is not None or wind is not None or mods is not None:
+            raise ValueError(f"jacobian mode {mode!r} takes the parameter set's own inputs only "
+                             "(u, wind and mods None)")
+        x = check_state(x, 4, self.state_names)
 
         sh = x.shape[:-1]
         if mode == "central":
@@ -434,14 +374,13 @@ class BirdModel:
             dL[..., :, j] = (Ls[1 + j] - Ls[0]) / h[..., j, None]
         return self._jac_from_derivatives(x, dL)
 
-    def f_and_dfdx(self, t, x, p=None):
-        """(dx/dt, df/dx) from one batched evaluation (analytic Jacobian); ``p`` is ignored.
-
-        Cheaper than separate :meth:`f` and :meth:`dfdx` calls when both are needed, e.g. in the
-        variational equations of a monodromy computation.
-        """
-        F, _, J, _ = self._eval(t, self._check_x(x), True)
-        return F, J
+    def f_and_dfdx(self, t, x, u=None, *, wind=None, mods=None):
+        """(dx/dt, df/dx) with the stability matrix of ``params.aero.jacobian``: one batched
+        kernel evaluation for ``"analytic"``; for the difference modes (the authors' code)
+        :meth:`f` and :meth:`dfdx` (parameter set's own inputs only)."""
+        if self.params.aero.jacobian == "analytic":
+            return super().f_and_dfdx(t, x, u, wind=wind, mods=mods)
+        return self.f(t, x, u, wind=wind, mods=mods), self.dfdx(t, x, u, wind=wind, mods=mods)
 
     def geometry(self, t: float) -> BirdGeometry:
         """Geometry at time ``t`` (see :class:`BirdGeometry`; full-gait numpy construction)."""
@@ -459,14 +398,9 @@ class BirdModel:
         """(U_ff, W_ff) of states x (..., 4); see :func:`fixed_frame_velocities`."""
         return fixed_frame_velocities(x)
 
-    @property
-    def period(self) -> float:
-        """Flapping period T [s]."""
-        return self.params.period
-
 
 # ---------------------------------------------------------------------------------------------
-# module-level uniform interface  f(t, x, p) / dfdx(t, x, p)
+# one cached model per parameter set (the studies' continuation builds one per step)
 # ---------------------------------------------------------------------------------------------
 @functools.lru_cache(maxsize=32)
 def _model_for(p: BirdParams) -> BirdModel:
@@ -474,7 +408,7 @@ def _model_for(p: BirdParams) -> BirdModel:
 
 
 def get_model(p=None) -> BirdModel:
-    """Model for ``p`` (None -> defaults; a BirdParams -> cached model; a BirdModel -> itself)."""
+    """The cached :class:`BirdModel` of ``p`` (None: the defaults; a BirdModel: itself)."""
     if p is None:
         return _model_for(BirdParams())
     if isinstance(p, BirdModel):
@@ -484,16 +418,14 @@ def get_model(p=None) -> BirdModel:
     raise TypeError(f"p must be None, a BirdParams or a BirdModel, got {type(p).__name__}")
 
 
-def vector_field(t, x, p=None) -> np.ndarray:
-    """dx/dt of the bird model with parameters ``p`` (project vector-field convention)."""
-    return get_model(p).f(t, x)
+_DEPRECATED = {"vector_field": "f", "jacobian": "dfdx", "loads": "loads"}
 
 
-def jacobian(t, x, p=None) -> np.ndarray:
-    """Stability matrix df/dx (..., 4, 4) with parameters ``p``."""
-    return get_model(p).dfdx(t, x)
-
-
-def loads(t, x, p=None) -> np.ndarray:
-    """Body-axis loads (F_x', F_z', M_y') with parameters ``p``."""
-    return get_model(p).loads(t, x)
+def __getattr__(name):
+    # the former f(t, x, p) functions: the flier's methods through FlierField instead
+    if name not in _DEPRECATED:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    warnings.warn(f"flapenv.models.bird.{name} is deprecated; use get_model(p).{_DEPRECATED[name]} "
+                  "or flapenv.models.protocol.FlierField", DeprecationWarning, stacklevel=2)
+    method = _DEPRECATED[name]
+    return lambda t, x, p=None: getattr(get_model(p), method)(t, x)
