@@ -1,8 +1,8 @@
-"""Reproduction of Ducci et al. (2021) with the bird model (issue 4): reference limit cycle and
+"""Reproduction of Ducci et al. (2021) with the bird model: reference limit cycle and
 its Floquet data (Table 3), level flight, the amplitude and stability-margin sweeps, Jacobian
 routes, step refinement, the authors' code settings, the environments' trim cycle.
 
-Tolerances are the issue's. Sweeps are coarse here (a few points); the full sweeps run in
+Tolerances are those of docs/reproduction.md. Sweeps are coarse here (a few points); the full sweeps run in
 ``python -m flapenv.reproduce bird``.
 """
 

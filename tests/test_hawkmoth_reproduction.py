@@ -1,4 +1,4 @@
-"""Reproduction of Hassan & Taha (2019) §4 (hawkmoth) at the tolerances of issue 3.
+"""Reproduction of Hassan & Taha (2019) §4 (hawkmoth) at the tolerances of docs/reproduction.md.
 
 The expensive results (averaged trims, hover orbits, DOP853 references, 10 f orbit) come from
 one module-scoped run of :func:`flapenv.reproduce.hawkmoth.analyse_variant` per θ-row variant,

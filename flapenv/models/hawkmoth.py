@@ -83,12 +83,13 @@ from __future__ import annotations
 
 import functools
 import math
-import numbers
 from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
 from scipy.special import beta as _beta_fn
+
+from flapenv.checks import integer, is_number, number
 
 __all__ = [
     "HawkmothParams",
@@ -142,7 +143,7 @@ def _real(obj, name, lo=None, hi=None, lo_open=True, hi_open=True, allow_none=Fa
     value = getattr(obj, name)
     if value is None and allow_none:
         return
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+    if not is_number(value):
         raise TypeError(f"HawkmothParams.{name} must be a real number, got {type(value).__name__}")
     value = float(value)
     lo_ok = lo is None or (value > lo if lo_open else value >= lo)
@@ -1050,7 +1051,7 @@ def eom(x, p=None, sigma=None):
 
 def _finite_input(name, v, tail=()):
     """``v`` as a float array (or a finite Python float), finite, last axis ``tail[0]`` if given."""
-    if not tail and isinstance(v, (float, int)) and not isinstance(v, bool):
+    if not tail and isinstance(v, (float, int)) and is_number(v):
         if not math.isfinite(v):
             raise ValueError(f"{name} must be finite")
         return float(v)
@@ -1193,11 +1194,8 @@ class HawkmothFlier:
         if x.ndim != 2:
             raise ValueError(f"x must have shape (N, 6) = {list(STATE_NAMES)}, got {x.shape}")
         n = x.shape[0]
-        if isinstance(n_steps, bool) or not isinstance(n_steps, numbers.Integral) or n_steps < 0:
-            raise ValueError(f"n_steps must be an integer >= 0, got {n_steps!r}")
-        n_steps = int(n_steps)
-        if isinstance(h, bool) or not isinstance(h, numbers.Real) or not (math.isfinite(h) and h > 0):
-            raise ValueError(f"h must be a finite step size > 0 [s], got {h!r}")
+        n_steps = integer("n_steps", n_steps, lo=0)
+        h = number("h", h, lo=0.0, lo_open=True, unit="s")
         t0a = _finite_input("t0", t0)
         try:
             t0 = np.ascontiguousarray(np.broadcast_to(t0a, (n,)))

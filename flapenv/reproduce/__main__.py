@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import sys
 import time
 from pathlib import Path
 
-from .common import format_table, jsonable
+from flapenv.jsonio import write_json
+
+from .common import format_table
 
 MODELS = {"hawkmoth": "flapenv.reproduce.hawkmoth", "bird": "flapenv.reproduce.bird"}
 
@@ -36,8 +37,7 @@ def main(argv=None):
         failed |= any(r.passed is False for r in rows)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        payload = out[names[0]] if len(names) == 1 else out
-        args.json.write_text(json.dumps(jsonable(payload), indent=1))
+        write_json(args.json, out[names[0]] if len(names) == 1 else out)
         print(f"wrote {args.json}")
     return 1 if failed else 0
 

@@ -8,6 +8,8 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from flapenv.jsonio import jsonable  # the one JSON convention (re-exported for the reports)
+
 __all__ = ["Row", "format_table", "jsonable", "rel_diff"]
 
 
@@ -67,25 +69,3 @@ def format_table(title: str, rows: Sequence[Row]) -> str:
         chk = "—" if r.passed is None else ("pass" if r.passed else "FAIL")
         out.append(f"| {r.quantity} | {_fmt(r.paper)} | {_fmt(r.ours)} | {rel_s} | {chk} | {r.note} |")
     return "\n".join(out)
-
-
-def jsonable(v):
-    """Convert numpy arrays/scalars and complex numbers ([re, im]) to plain JSON types."""
-    if isinstance(v, dict):
-        return {str(k): jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [jsonable(x) for x in v]
-    if isinstance(v, np.ndarray):
-        if v.dtype.kind == "c":
-            return np.stack([v.real, v.imag], axis=-1).tolist()
-        return jsonable(v.tolist())
-    if isinstance(v, (complex, np.complexfloating)):
-        return [float(v.real), float(v.imag)]
-    if isinstance(v, (np.bool_,)):
-        return bool(v)
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (np.floating, float)):
-        f = float(v)
-        return f if math.isfinite(f) else str(f)
-    return v

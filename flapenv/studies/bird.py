@@ -50,6 +50,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from analysis import MeanCondition, ShootingResult, continue_orbits, floquet, shoot
+from flapenv.checks import integer, number
 from flapenv.models.bird import BirdModel, BirdParams, fixed_frame_velocities, get_model
 from flapenv.models.protocol import FlierField
 
@@ -522,10 +523,8 @@ def bird_trim_cycle(params: Optional[BirdParams] = None, n_steps: int = 160, *,
     """
     from flapenv.cycles import TrimCycle
 
-    if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 4 \
-            or n_steps % 4:
-        raise ValueError(f"n_steps must be a positive multiple of 4 (4 shooting segments), "
-                         f"got {n_steps!r}")
+    if integer("n_steps", n_steps, lo=4) % 4:
+        raise ValueError(f"n_steps must be a positive multiple of 4 (4 shooting segments), got {n_steps!r}")
     base = BirdParams() if params is None else params
     res = level_flight(base, A_guess_deg, n_segments=4, n_steps=int(n_steps), tol=tol)
     if not res.success:
@@ -559,12 +558,9 @@ def bird_amplitude_cycle(amplitude_deg: float, params: Optional[BirdParams] = No
     """
     from flapenv.cycles import TrimCycle, params_record
 
-    if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 4 \
-            or n_steps % 4:
+    if integer("n_steps", n_steps, lo=4) % 4:
         raise ValueError(f"n_steps must be a positive multiple of 4 (4 shooting segments), got {n_steps!r}")
-    if isinstance(amplitude_deg, bool) or not isinstance(amplitude_deg, (int, float, np.integer, np.floating)) \
-            or not (math.isfinite(amplitude_deg) and 30.0 <= amplitude_deg <= 60.0):
-        raise ValueError(f"amplitude_deg must be a number in [30, 60] degrees, got {amplitude_deg!r}")
+    amplitude_deg = number("amplitude_deg", amplitude_deg, lo=30.0, hi=60.0, unit="degrees")
     p = (BirdParams() if params is None else params).with_amplitude(float(amplitude_deg))
     guess = PAPER_GUESS if x_guess is None else x_guess
     res = solve_cycle(p, guess, n_segments=4, n_steps=int(n_steps), tol=tol, lam0=1e-3)

@@ -25,9 +25,10 @@ multiply m and I_yy; they scale only the aerodynamic accelerations F/m and M/I_y
 from __future__ import annotations
 
 import math
-import numbers
 
 import numpy as np
+
+from flapenv.checks import integer
 
 from ..protocol import AdvanceResult, Mods, as_mods, check_state, rk4_advance_wind
 from . import kernel as _k
@@ -66,9 +67,10 @@ def _pairs(name, value, layout, bs, N):
 
 
 def _positive_int(name, v, minimum=1):
-    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < minimum:
-        raise ValueError(f"{name} must be an int >= {minimum}, got {v!r}")
-    return int(v)
+    try:
+        return integer(name, v, lo=minimum)
+    except TypeError as e:  # a bool or a float count is out of range here, as it always was
+        raise ValueError(str(e)) from None
 
 
 class BirdFlier:

@@ -180,8 +180,6 @@ class BirdModel(BirdFlier):
             params = BirdParams()
         if not isinstance(params, BirdParams):
             raise TypeError(f"params must be a BirdParams, got {type(params).__name__}")
-        if isinstance(cache_size, bool) or not isinstance(cache_size, int) or cache_size < 1:
-            raise ValueError(f"cache_size must be a positive int, got {cache_size!r}")
         super().__init__(params, n_grid=None, cache_size=cache_size)
         self._frames = _shared_geometry(params)
         self._A = params.gait.shoulder_z.amplitude

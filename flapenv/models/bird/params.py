@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 from dataclasses import dataclass, field
+
+from flapenv.checks import is_integer, is_number
 
 __all__ = [
     "JointLaw",
@@ -46,7 +47,7 @@ KINEMATIC_DIFFERENCES = ("backward", "consistent")
 def _check_real(obj, name, *, positive=False, nonnegative=False):
     """Validate a real-valued field in place (stored as a Python float)."""
     value = getattr(obj, name)
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+    if not is_number(value):
         raise TypeError(
             f"{type(obj).__name__}.{name} must be a real number, got {type(value).__name__}"
         )
@@ -63,7 +64,7 @@ def _check_real(obj, name, *, positive=False, nonnegative=False):
 def _check_int(obj, name, *, minimum):
     """Validate an integer field in place (stored as a Python int)."""
     value = getattr(obj, name)
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+    if not is_integer(value):
         raise TypeError(f"{type(obj).__name__}.{name} must be an int, got {type(value).__name__}")
     if value < minimum:
         raise ValueError(f"{type(obj).__name__}.{name} must be >= {minimum}, got {value!r}")
