@@ -15,6 +15,7 @@ import pytest
 
 from flapenv.studies import bird as B
 from flapenv.models.bird import BirdModel, BirdParams
+from flapenv.models.protocol import FlierField
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +92,7 @@ def test_prefetched_grid_covers_every_stage_time():
     p = BirdParams().with_amplitude(41.37)  # a gait no other test uses
     model = B.prepared_model(p, 4, 150)
     before = model.cache_info()["misses"]
-    fld = B.FusedField()
+    fld = FlierField()
     from analysis import shoot
 
     shoot(fld.f, model.period, B.PAPER_GUESS, model, n_segments=4, n_steps=150,

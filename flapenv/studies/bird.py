@@ -1,7 +1,10 @@
 """Analyses of the longitudinal flapping bird (Ducci et al. 2021 §3–§4; spec ``bird-model.md``
 §11–§13): limit cycles by multiple shooting, Floquet stability, level flight, sweeps.
 
-Glue between :mod:`flapenv.models.bird` (the physics) and the generic :mod:`analysis` numerics.
+Glue between :mod:`flapenv.models.bird` (the physics, a :class:`~flapenv.models.bird.BirdModel` per
+parameter set: the bird :class:`~flapenv.models.protocol.Flier` for the studies) and the generic
+:mod:`analysis` numerics, through :class:`~flapenv.models.protocol.FlierField` (the shooting's
+parameter ``p`` is the model itself).
 
 Conventions
 -----------

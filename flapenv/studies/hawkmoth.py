@@ -1,5 +1,10 @@
 """Analyses of the three-DOF hawkmoth (Hassan & Taha 2019 §4; spec ``hawkmoth-model.md`` §8–§10).
 
+The model is used through :class:`~flapenv.models.hawkmoth.HawkmothFlier` only: its
+:class:`~flapenv.models.protocol.AveragingFlier` split (drift Z, input field Y, their exact
+Jacobians) for the averaging, its ``f`` / ``f_and_dfdx`` for the orbits, and
+:class:`~flapenv.models.protocol.FlierField` where :mod:`analysis` wants ``f(t, x, p)``.
+
 Averaging (spec §8)
 -------------------
 The system is ``ẋ = Z(x) + Y(x) τ(t)``, ``τ = U1 cos ωt + U2 sin ωt``. With ``Φ(t) = ∫_0^t τ`` the

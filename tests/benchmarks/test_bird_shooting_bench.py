@@ -21,6 +21,7 @@ import pytest
 from analysis import rk4, rk4_variational
 from flapenv.studies import bird as B
 from flapenv.models.bird import BirdParams
+from flapenv.models.protocol import FlierField
 
 pytestmark = pytest.mark.bench
 
@@ -50,7 +51,7 @@ def test_bench_bird_shooting(capsys):
     assert r.success
     n_pass = r.njev
     # one Jacobian evaluation = variational RK4 over the 4 segments (+ the continuity residual)
-    fld = B.FusedField()
+    fld = FlierField()
     tn = r.t_nodes
     tau = r.T / 4
     m = -(-150 // 4)
