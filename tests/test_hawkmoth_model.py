@@ -558,3 +558,20 @@ def test_ar_convention_flag():
     assert agrees_printed(full.C_La, "4.45")
     with pytest.raises(ValueError, match="ar_convention"):
         HawkmothParams(ar_convention="half")
+
+
+def test_flier_field_is_the_generic_f_t_x_p_contract():
+    """FlierField: p = None (the given inputs), the inputs themselves, or another flier."""
+    from flapenv.models.protocol import FlierField
+
+    _, x, t, U1, U2 = _env_batch(seed=8)
+    fl = HawkmothFlier(P_PAPER)
+    ref = hm.f(t, x, P_PAPER, U=(U1, U2))
+    assert np.array_equal(FlierField(fl).f(t, x, (U1, U2)), ref)
+    assert np.array_equal(FlierField(fl, np.stack([U1, U2], -1)).f(t, x), ref)
+    assert np.array_equal(FlierField().f(t, x, fl), hm.f(t, x, P_PAPER))
+    field = FlierField(fl)
+    J = field.dfdx(t, x, (U1, U2))
+    assert np.array_equal(J, fl.f_and_dfdx(t, x, np.stack([U1, U2], -1))[1])
+    with pytest.raises(TypeError, match="Flier"):
+        FlierField().f(t, x, (U1, U2))

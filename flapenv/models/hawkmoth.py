@@ -89,7 +89,7 @@ from typing import Optional
 import numpy as np
 from scipy.special import beta as _beta_fn
 
-from flapenv.checks import integer, is_number, number
+from flapenv.checks import is_number, number
 
 __all__ = [
     "HawkmothParams",
@@ -1188,13 +1188,13 @@ class HawkmothFlier:
             non-finite (that member is frozen at its last finite state). Never raises for a
             diverging member.
         """
-        from .protocol import AdvanceResult, as_mods, batch_inputs, check_state, rk4_advance_wind
+        from .protocol import AdvanceResult, as_mods, batch_inputs, check_state, count, rk4_advance_wind
 
         x = check_state(x, 6, STATE_NAMES)
         if x.ndim != 2:
             raise ValueError(f"x must have shape (N, 6) = {list(STATE_NAMES)}, got {x.shape}")
         n = x.shape[0]
-        n_steps = integer("n_steps", n_steps, lo=0)
+        n_steps = count("n_steps", n_steps)
         h = number("h", h, lo=0.0, lo_open=True, unit="s")
         t0a = _finite_input("t0", t0)
         try:

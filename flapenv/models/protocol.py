@@ -33,6 +33,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from flapenv.checks import integer
+
 __all__ = ["Flier", "AveragingFlier", "FlierField", "Mods", "AdvanceResult", "as_mods", "batch_inputs"]
 
 
@@ -236,6 +238,15 @@ class FlierField:
         """(dx/dt, ∂f/∂x) from one evaluation."""
         flier, u = self._resolve(p)
         return flier.f_and_dfdx(t, x, u, wind=self.wind, mods=self.mods)
+
+
+def count(name: str, v, minimum: int = 0) -> int:
+    """``v`` as an int >= ``minimum`` (:func:`flapenv.checks.integer`); a bool or a float is a
+    ValueError here, as the fliers have always reported a bad step or grid count."""
+    try:
+        return integer(name, v, lo=minimum)
+    except TypeError as e:
+        raise ValueError(str(e)) from None
 
 
 def check_state(x, n: int, names) -> np.ndarray:

@@ -28,9 +28,7 @@ import math
 
 import numpy as np
 
-from flapenv.checks import integer
-
-from ..protocol import AdvanceResult, Mods, as_mods, check_state, rk4_advance_wind
+from ..protocol import AdvanceResult, Mods, as_mods, check_state, count, rk4_advance_wind
 from . import kernel as _k
 from .kernel import body_wind
 from .params import BirdParams
@@ -67,10 +65,7 @@ def _pairs(name, value, layout, bs, N):
 
 
 def _positive_int(name, v, minimum=1):
-    try:
-        return integer(name, v, lo=minimum)
-    except TypeError as e:  # a bool or a float count is out of range here, as it always was
-        raise ValueError(str(e)) from None
+    return count(name, v, minimum)
 
 
 class BirdFlier:
