@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import io
 import json
 import zipfile
 from dataclasses import dataclass, field
@@ -24,13 +25,15 @@ from typing import Optional
 
 import numpy as np
 
+from flapenv.jsonio import dumps, write_atomic
+
 DATA_DIR = Path(__file__).parent / "data"
 #: The command that regenerates the shipped files (named in every load error).
 REGENERATE = "python -m flapenv.trimming --regenerate"
 #: Largest accepted relative periodicity residual |x(T) − x(0)| / max|x| of a loaded cycle.
 PERIODICITY_TOL = 1e-6
 
-__all__ = ["TrimCycle", "TrimFileError", "DATA_DIR", "REGENERATE", "SHIPPED", "load_trim", "params_record",
+__all__ = ["TrimCycle", "TrimFileError", "DATA_DIR", "REGENERATE", "SHIPPED", "load_trim", "params_record", "summary",
            "array_checksum"]
 
 #: The shipped cycles, ``flapenv/data/<name>_trim.npz``, and the flier each belongs to: the two
@@ -130,10 +133,9 @@ class TrimCycle:
         arrays = self._arrays()
         header = {"name": self.name, "inputs": self.inputs, "meta": self.meta,
                   "checksum": array_checksum(arrays)}
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, header=json.dumps(header), **arrays)
-        tmp.replace(path)  # atomic: a reader never sees half a file
+        buf = io.BytesIO()
+        np.savez_compressed(buf, header=dumps(header, indent=None), **arrays)
+        write_atomic(path, buf.getvalue())  # a reader never sees half a file
         return path
 
     @classmethod
@@ -232,20 +234,36 @@ def load_trim(name: str) -> TrimCycle:
     return TrimCycle.load(DATA_DIR / f"{name}_trim.npz", regenerate=f"{REGENERATE} {name}")
 
 
-def main(argv=None):
+def summary(name: str, tc: TrimCycle) -> str:
+    """One line: period, grid, inputs and multipliers of a cycle (what the command lines print)."""
+    mu = ", ".join(f"{m.real:.4f}{m.imag:+.4f}j" for m in tc.multipliers)
+    return f"{name}: T = {tc.period:.6g} s, {tc.n_nodes} steps, inputs {tc.inputs}, multipliers [{mu}]"
+
+
+def cycle_names_parser(prog: str, description: str, names):
+    """The argument parser of the cycle command lines: positional cycle ``names`` (default all)."""
     import argparse
 
-    ap = argparse.ArgumentParser(prog="python -m flapenv.cycles",
-                                 description=f"Show the shipped trim cycles (regenerate: `{REGENERATE}`).")
-    ap.add_argument("names", nargs="*", metavar="name", help=f"any of {', '.join(SHIPPED)} (default: all)")
+    ap = argparse.ArgumentParser(prog=prog, description=description)
+    ap.add_argument("names", nargs="*", metavar="name", help=f"any of {', '.join(names)} (default: all)")
+    return ap
+
+
+def parse_cycle_names(ap, names, argv=None):
+    """Parse ``argv`` with ``ap``; a usage error (exit 2) for an unknown cycle name."""
     args = ap.parse_args(argv)
-    bad = [n for n in args.names if n not in SHIPPED]
+    bad = [n for n in args.names if n not in names]
     if bad:
-        ap.error(f"unknown cycle(s) {bad}; choose from {sorted(SHIPPED)}")
-    for name in args.names or list(SHIPPED):
-        tc = load_trim(name)
-        mu = ", ".join(f"{m.real:.4f}{m.imag:+.4f}j" for m in tc.multipliers)
-        print(f"{name}: T = {tc.period:.6g} s, {tc.n_nodes} steps, inputs {tc.inputs}, multipliers [{mu}]")
+        ap.error(f"unknown cycle(s) {bad}; choose from {sorted(names)}")
+    args.names = args.names or list(names)
+    return args
+
+
+def main(argv=None):
+    ap = cycle_names_parser("python -m flapenv.cycles", f"Show the shipped trim cycles (regenerate: `{REGENERATE}`).",
+                            SHIPPED)
+    for name in parse_cycle_names(ap, SHIPPED, argv).names:
+        print(summary(name, load_trim(name)))
 
 
 if __name__ == "__main__":

@@ -24,7 +24,8 @@ import time
 from pathlib import Path
 from typing import Optional
 
-from flapenv.cycles import DATA_DIR, SHIPPED, TrimCycle, TrimFileError, load_trim, params_record
+from flapenv.cycles import (DATA_DIR, SHIPPED, TrimCycle, TrimFileError, cycle_names_parser, load_trim,
+                            params_record, parse_cycle_names, summary)
 
 __all__ = ["GRID_STEPS", "AMPLITUDE_CYCLES", "flier_of", "solve_trim", "trim_for", "trim_key", "mismatch", "cache_dir", "main"]
 
@@ -203,25 +204,18 @@ def trim_for(name: str, params=None, *, solve: bool = True, verbose: bool = True
 
 
 def main(argv=None):
-    import argparse
-
-    ap = argparse.ArgumentParser(prog="python -m flapenv.trimming",
-                                 description="Show, re-solve or regenerate the shipped trim cycles.")
+    ap = cycle_names_parser("python -m flapenv.trimming", "Show, re-solve or regenerate the shipped trim cycles.",
+                            GRID_STEPS)
     ap.add_argument("--regenerate", action="store_true", help="re-solve and overwrite flapenv/data/*_trim.npz")
-    ap.add_argument("names", nargs="*", metavar="name", help=f"any of {', '.join(GRID_STEPS)} (default: all)")
-    args = ap.parse_args(argv)
-    bad = [n for n in args.names if n not in GRID_STEPS]
-    if bad:
-        ap.error(f"unknown cycle(s) {bad}; choose from {sorted(GRID_STEPS)}")
-    for name in args.names or list(GRID_STEPS):
+    args = parse_cycle_names(ap, GRID_STEPS, argv)
+    for name in args.names:
         if args.regenerate:
             t0 = time.perf_counter()
             tc = solve_trim(name)
             print(f"wrote {tc.save(DATA_DIR / f'{name}_trim.npz')} ({time.perf_counter() - t0:.1f} s)")
         else:
             tc = load_trim(name)
-        mu = ", ".join(f"{m.real:.4f}{m.imag:+.4f}j" for m in tc.multipliers)
-        print(f"{name}: T = {tc.period:.6g} s, {tc.n_nodes} steps, inputs {tc.inputs}, multipliers [{mu}]")
+        print(summary(name, tc))
 
 
 if __name__ == "__main__":
