@@ -169,3 +169,35 @@ def test_env_with_other_parameters_solves_caches_and_never_flies_the_default_cyc
 def test_bad_trim_and_params_arguments(kw, err, match):
     with pytest.raises(err, match=match):
         gym.make(flapenv.HAWKMOTH_ID, **kw)
+
+
+def test_deprecated_module_paths_still_work_and_warn():
+    """flapenv.trim, flapenv.analyses.{trim,hawkmoth,bird}: the new modules, with a warning."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    code = """
+import warnings
+warnings.simplefilter("error", DeprecationWarning)
+import flapenv.cycles, flapenv.trimming, flapenv.studies.hawkmoth, flapenv.studies.bird
+for old, new in [("flapenv.analyses.trim", flapenv.trimming), ("flapenv.analyses.hawkmoth", flapenv.studies.hawkmoth),
+                 ("flapenv.analyses.bird", flapenv.studies.bird)]:
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        mod = __import__(old, fromlist=["x"])
+    assert mod is new and any(new.__name__ in str(x.message) for x in w), (old, w)
+import flapenv.trim
+with warnings.catch_warnings(record=True) as w:
+    warnings.simplefilter("always")
+    assert flapenv.trim.TrimCycle is flapenv.cycles.TrimCycle
+assert "flapenv.cycles" in str(w[0].message)
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+    for old, new in (("flapenv.trim", "flapenv.cycles"), ("flapenv.analyses.trim", "flapenv.trimming")):
+        out = subprocess.run([sys.executable, "-m", old, "hawkmoth"], capture_output=True, text=True, cwd=root)
+        assert out.returncode == 0 and out.stdout.startswith("hawkmoth: T ="), out.stderr
+        assert "DeprecationWarning" in out.stderr and new in out.stderr

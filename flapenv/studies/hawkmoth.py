@@ -924,7 +924,7 @@ def hover_trim_cycle(p=None, n_steps: int = 480):
     Gauge **U2 = 0**: the torque is the pure cosine τ = U1 cos ωt (U1 = U_R), so the env's trim
     input is ``{"U1": U_R, "U2": 0.0}`` [N m]. The orbit is solved by single shooting on the
     RK4 grid of ``n_steps`` steps per period (default 480; pass the grid the environment steps
-    on, ``flapenv.cycles.GRID_STEPS["hawkmoth"]``), so a flier started on the cycle with zero action
+    on, ``flapenv.trimming.GRID_STEPS["hawkmoth"]``), so a flier started on the cycle with zero action
     stays on it to the shooting residual (~1e-10). The multipliers are those of the discrete RK4
     map on that grid (what the environment experiences); they differ from the adaptive
     reference by ~1e-3 (docs/hawkmoth.md, "RK4 convergence").
