@@ -1,8 +1,8 @@
-"""Reproduction of Ducci et al. (2021) with the bird model (issue 4): reference limit cycle and
+"""Reproduction of Ducci et al. (2021) with the bird model: reference limit cycle and
 its Floquet data (Table 3), level flight, the amplitude and stability-margin sweeps, Jacobian
 routes, step refinement, the authors' code settings, the environments' trim cycle.
 
-Tolerances are the issue's. Sweeps are coarse here (a few points); the full sweeps run in
+Tolerances are those of docs/reproduction.md. Sweeps are coarse here (a few points); the full sweeps run in
 ``python -m flapenv.reproduce bird``.
 """
 
@@ -13,8 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from flapenv.analyses import bird as B
+from flapenv.studies import bird as B
 from flapenv.models.bird import BirdModel, BirdParams
+from flapenv.models.protocol import FlierField
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +92,7 @@ def test_prefetched_grid_covers_every_stage_time():
     p = BirdParams().with_amplitude(41.37)  # a gait no other test uses
     model = B.prepared_model(p, 4, 150)
     before = model.cache_info()["misses"]
-    fld = B.FusedField()
+    fld = FlierField()
     from analysis import shoot
 
     shoot(fld.f, model.period, B.PAPER_GUESS, model, n_segments=4, n_steps=150,

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 import flapenv
-from flapenv.analyses.trim import GRID_STEPS, cache_dir, mismatch, solve_trim, trim_for
+from flapenv.trimming import GRID_STEPS, cache_dir, mismatch, solve_trim, trim_for
 from flapenv.models.bird import BirdParams
 from flapenv.models.hawkmoth import HawkmothParams
-from flapenv.trim import REGENERATE, TrimCycle, TrimFileError, load_trim
+from flapenv.cycles import REGENERATE, TrimCycle, TrimFileError, load_trim
 
 
-@pytest.mark.parametrize("name", list(flapenv.trim.SHIPPED))
+@pytest.mark.parametrize("name", list(flapenv.cycles.SHIPPED))
 def test_shipped_cycle_matches_a_fresh_solve(name):
     shipped = load_trim(name)
     fresh = solve_trim(name)
@@ -28,11 +28,11 @@ def test_shipped_cycle_matches_a_fresh_solve(name):
     for k, v in fresh.inputs.items():
         assert shipped.inputs[k] == pytest.approx(v, rel=1e-6, abs=1e-12)
     # the full parameter record, bird included (its amplitude is the solve's unknown, compared above)
-    from flapenv.analyses.trim import trim_key
+    from flapenv.trimming import trim_key
     assert trim_key(name, shipped.params, shipped.inputs) == trim_key(name, fresh.params, shipped.inputs)
 
 
-@pytest.mark.parametrize("name", list(flapenv.trim.SHIPPED))
+@pytest.mark.parametrize("name", list(flapenv.cycles.SHIPPED))
 def test_shipped_cycle_is_periodic_and_floquet_consistent(name):
     tc = load_trim(name)
     assert tc.validate() is None
@@ -111,7 +111,7 @@ def test_damaged_trim_files_fail_with_the_file_and_the_fix(tmp_path):
 
 
 def test_trim_file_is_a_zip_without_pickles():
-    path = flapenv.trim.DATA_DIR / "bird_trim.npz"
+    path = flapenv.cycles.DATA_DIR / "bird_trim.npz"
     with zipfile.ZipFile(path) as z:
         assert all(n.endswith(".npy") for n in z.namelist())
     load_trim("bird")  # allow_pickle=False load succeeds
@@ -169,3 +169,35 @@ def test_env_with_other_parameters_solves_caches_and_never_flies_the_default_cyc
 def test_bad_trim_and_params_arguments(kw, err, match):
     with pytest.raises(err, match=match):
         gym.make(flapenv.HAWKMOTH_ID, **kw)
+
+
+def test_deprecated_module_paths_still_work_and_warn():
+    """flapenv.trim, flapenv.analyses.{trim,hawkmoth,bird}: the new modules, with a warning."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    code = """
+import warnings
+warnings.simplefilter("error", DeprecationWarning)
+import flapenv.cycles, flapenv.trimming, flapenv.studies.hawkmoth, flapenv.studies.bird
+for old, new in [("flapenv.analyses.trim", flapenv.trimming), ("flapenv.analyses.hawkmoth", flapenv.studies.hawkmoth),
+                 ("flapenv.analyses.bird", flapenv.studies.bird)]:
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        mod = __import__(old, fromlist=["x"])
+    assert mod is new and any(new.__name__ in str(x.message) for x in w), (old, w)
+import flapenv.trim
+with warnings.catch_warnings(record=True) as w:
+    warnings.simplefilter("always")
+    assert flapenv.trim.TrimCycle is flapenv.cycles.TrimCycle
+assert "flapenv.cycles" in str(w[0].message)
+print("ok")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+    for old, new in (("flapenv.trim", "flapenv.cycles"), ("flapenv.analyses.trim", "flapenv.trimming")):
+        out = subprocess.run([sys.executable, "-m", old, "hawkmoth"], capture_output=True, text=True, cwd=root)
+        assert out.returncode == 0 and out.stdout.startswith("hawkmoth: T ="), out.stderr
+        assert "DeprecationWarning" in out.stderr and new in out.stderr

@@ -1,9 +1,7 @@
-"""Model-specific analyses built on the generic :mod:`analysis` core.
+"""Deprecated: the model studies moved to :mod:`flapenv.studies` (``hawkmoth``, ``bird``) and
+the trim solving to :mod:`flapenv.trimming`.
 
-``analysis`` knows nothing about moths or birds; the glue that turns a model into averaged
-fields, trims, periodic orbits and trim cycles lives here, one module per model:
-
-hawkmoth   Hassan & Taha (2019) §4: exact and truncated VOC averaging, averaged trim and
-           Jacobians, hover orbit + Floquet, single-body direct averaging, trim cycle for the
-           environments, sensitivity to the spec's [CHOICE]s.
+``flapenv.analyses.hawkmoth``, ``flapenv.analyses.bird`` and ``flapenv.analyses.trim`` still
+import for one release (each is the new module itself, with a :class:`DeprecationWarning`), and
+``python -m flapenv.analyses.trim`` still runs ``python -m flapenv.trimming``.
 """
