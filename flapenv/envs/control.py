@@ -1,0 +1,1 @@
+class ControlModel: from_env = classmethod(lambda cls, env: NotImplemented)
