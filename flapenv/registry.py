@@ -28,6 +28,22 @@ __all__ = ["Argument", "Randomizable", "FlierSpec", "TaskSpec", "FLIERS", "TASKS
 SCENARIOS = ("nominal", "gust", "randomized", "large_perturbation")
 
 
+def _thaw(v):
+    return dict(v) if isinstance(v, MappingProxyType) else v
+
+
+def _rebuild(cls, fields):
+    return cls(**fields)
+
+
+class _Picklable:
+    """Declarations hold read-only mappings (``MappingProxyType``, which pickle refuses): they
+    pickle as their fields with plain dicts and freeze again on load."""
+
+    def __reduce__(self):
+        return _rebuild, (type(self), {f.name: _thaw(getattr(self, f.name)) for f in dataclasses.fields(self)})
+
+
 @dataclass(frozen=True)
 class Argument:
     """A constructor argument of a flier or task, with its default and allowed values.
@@ -84,7 +100,7 @@ class Randomizable:
 
 
 @dataclass(frozen=True)
-class FlierSpec:
+class FlierSpec(_Picklable):
     """What an environment needs to know about one flier.
 
     Attributes
@@ -154,6 +170,10 @@ class FlierSpec:
     params_values: Mapping = field(default_factory=dict)
     effort_weight: float = 0.05
 
+    def __post_init__(self):
+        for name in ("randomizable", "params_values"):
+            object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
+
     @property
     def cycle(self) -> str:
         """The shipped cycle of its regulation task."""
@@ -169,7 +189,7 @@ class FlierSpec:
 
 
 @dataclass(frozen=True)
-class TaskSpec:
+class TaskSpec(_Picklable):
     """One registered id.
 
     Attributes
@@ -485,7 +505,8 @@ _TASK_LIST = (
     TaskSpec(alias="bird_descend", id="flapenv/BirdDescend-v0", flier="bird", name="BirdDescend",
              summary="Flapping bird changing from level flight to a descending limit cycle.",
              task_class="flapenv.envs.tasks.bird:BirdClimbTask", fixed={"target": "descend"},
-             start_cycle="bird", target_cycle="bird_descend", max_episode_steps=80, reward_threshold=68.0,
+             # Floquet-LQR over 100 seeded episodes: mean 76.0, 5th percentile 73.7 (open loop: 3.0)
+             start_cycle="bird", target_cycle="bird_descend", max_episode_steps=80, reward_threshold=72.0,
              description=_climb_notes(("descend",))["description"], notes=_climb_notes(("descend",))),
 )
 

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 import flapenv
 
 IDS = list(flapenv.ENV_IDS)  # the regulation tasks and the tasks beyond regulation
+assert len(IDS) == len(flapenv.registry.TASKS) == 7  # every declared task is under contract
 PROFILE = dict(max_examples=int(os.environ.get("FLAPENV_HYPOTHESIS_EXAMPLES", 25)), deadline=None,
                derandomize=True, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 

@@ -393,3 +393,44 @@ def test_frames_inside_a_decision_and_render_settings(env_id):
         gym.make(env_id, render_mode="rgb_array", render_width=10)
     with pytest.raises(ValueError, match="render_mode must be None"):
         gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", render_mode="rgb_array")
+
+
+# -- params: what the trim solve replaces is reported and announced --------------------------------
+def test_bird_amplitude_replaced_by_the_trim_solve_is_reported_and_announced():
+    from flapenv.models.bird import BirdParams
+
+    default = gym.make(flapenv.BIRD_ID).unwrapped
+    with pytest.warns(UserWarning, match=r"A_sx.* = 42 deg is replaced.*43\.3\d* deg"):
+        env = gym.make(flapenv.BIRD_ID, params=BirdParams().with_amplitude(42.0)).unwrapped
+    t = env.task
+    flown = t.trim.inputs["A_sx"]
+    # what is flown, the task's trim inputs and the flier's parameters agree
+    assert t.u_trim[0] == flown == t.flier.u_nominal[0] == t.flier.params.gait.shoulder_z.amplitude
+    assert default.task.flier.u_nominal[0] == flown  # also without params
+    np.testing.assert_array_equal(t.flier.u_nominal, t.u_trim)
+    # the same flight as the default env
+    o1, _ = env.reset(seed=4)
+    o2, _ = default.reset(seed=4)
+    a = np.array([0.5, -0.5], np.float32)
+    np.testing.assert_array_equal(o1, o2)
+    np.testing.assert_array_equal(env.step(a)[0], default.step(a)[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        gym.make(flapenv.BIRD_ID, params=t.flier.params)  # the flown amplitude: nothing to announce
+        gym.make(flapenv.BIRD_ID)
+    # a transition task announces the target cycle's amplitude
+    with pytest.warns(UserWarning, match=r"bird_descend cycle flies A_sx = 41 deg"):
+        env = gym.make(flapenv.BIRD_DESCEND_ID, params=BirdParams().with_amplitude(42.0)).unwrapped
+    assert env.task.flier.u_nominal[0] == env.task.u_trim[0] == env.task.trim.inputs["A_sx"]
+
+
+def test_hawkmoth_params_are_flown_as_given():
+    from flapenv.models.hawkmoth import HawkmothParams
+
+    p = HawkmothParams()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        env = gym.make(flapenv.HAWKMOTH_ID, params=p).unwrapped
+    assert env.task.flier.params == p
+    np.testing.assert_array_equal(env.task.u_trim, [env.task.trim.inputs["U1"], env.task.trim.inputs["U2"]])
+    assert "U1, U2" in flapenv.manual("hawkmoth").split("## Parameters and the trim solve")[1]

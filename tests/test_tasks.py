@@ -1,5 +1,5 @@
-"""Issue 12, tasks beyond regulation: the hawkmoth's altitude change and gust schedule, the bird's
-climb transition and gust schedule. The contract (checkers, seeding, scalar == vector,
+"""Tasks beyond regulation: the hawkmoth's altitude change and gust schedule, the bird's
+climb and descent transitions and gust schedule. The contract (checkers, seeding, scalar == vector,
 validation) runs for these ids in test_envs.py and test_env_contract.py; here is their physics:
 the target cycles are periodic orbits of the full model with the recorded multipliers, the
 observation is the deviation from the target, the gusts arrive when and as large as scheduled,
@@ -19,7 +19,8 @@ from flapenv.analyses.trim import AMPLITUDE_CYCLES
 from flapenv.envs.disturbances import GustSchedule
 from flapenv.trim import load_trim
 
-NEW_IDS = [flapenv.HAWKMOTH_ALTITUDE_ID, flapenv.HAWKMOTH_GUSTS_ID, flapenv.BIRD_CLIMB_ID, flapenv.BIRD_GUSTS_ID]
+NEW_IDS = [flapenv.HAWKMOTH_ALTITUDE_ID, flapenv.HAWKMOTH_GUSTS_ID, flapenv.BIRD_CLIMB_ID, flapenv.BIRD_GUSTS_ID,
+           flapenv.BIRD_DESCEND_ID]
 D_ENV = {"Hawkmoth": 4, "Bird": 2}
 
 
@@ -188,6 +189,31 @@ def test_climb_starts_on_level_flight_and_observes_the_target():
         gym.make(flapenv.BIRD_CLIMB_ID, amplitude_range_deg=2.0)  # the offset is 2.18 deg
     with pytest.raises(ValueError, match="target"):
         gym.make(flapenv.BIRD_CLIMB_ID, target="up")
+
+
+# -- the descent as its own id: one declaration ----------------------------------------------------
+def test_descend_id_is_the_climb_task_with_the_descend_target():
+    a = gym.make(flapenv.BIRD_DESCEND_ID)
+    b = gym.make(flapenv.BIRD_CLIMB_ID, target="descend")
+    assert a.unwrapped.task.cycle == b.unwrapped.task.cycle == "bird_descend"
+    np.testing.assert_array_equal(a.unwrapped.task.trim.x, load_trim("bird_descend").x)
+    assert gym.spec(flapenv.BIRD_DESCEND_ID).max_episode_steps == gym.spec(flapenv.BIRD_CLIMB_ID).max_episode_steps
+    rng = np.random.default_rng(0)
+    oa, _ = a.reset(seed=9)
+    ob, _ = b.reset(seed=9)
+    np.testing.assert_array_equal(oa, ob)
+    for _ in range(20):
+        act = rng.uniform(-1, 1, 2).astype(np.float32)
+        ra, rb = a.step(act), b.step(act)
+        np.testing.assert_array_equal(ra[0], rb[0])
+        assert ra[1:4] == rb[1:4]
+    va = gym.make_vec(flapenv.BIRD_DESCEND_ID, num_envs=3, vectorization_mode="vector_entry_point")
+    vb = gym.make_vec(flapenv.BIRD_CLIMB_ID, num_envs=3, vectorization_mode="vector_entry_point", target="descend")
+    np.testing.assert_array_equal(va.reset(seed=1)[0], vb.reset(seed=1)[0])
+    act = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
+    np.testing.assert_array_equal(va.step(act)[0], vb.step(act)[0])
+    text = flapenv.manual(flapenv.BIRD_DESCEND_ID)
+    assert "41.0°" in text and "45.5°" not in text and "``target=" not in text
 
 
 # -- the LQR designed around each task's target reaches it; the registered thresholds -----------

@@ -127,7 +127,9 @@ class FlierVectorEnv(VectorEnv):
         self._episode_steps += 1
         trunc = np.zeros(self.num_envs, dtype=bool)
         if self.max_episode_steps is not None:
-            trunc = (self._episode_steps >= self.max_episode_steps) & ~term
+            # as Gymnasium's TimeLimit (the scalar env's wrapper): truncated at the limit even if
+            # the member also terminated, so that scalar and vector report the same flags
+            trunc = self._episode_steps >= self.max_episode_steps
         infos = self._masked(self.core.info_arrays(dev, stepped=True))
         infos["integration_ok"], infos["_integration_ok"] = ok, np.ones(self.num_envs, bool)
         done = term | trunc
