@@ -213,7 +213,8 @@ def test_descend_id_is_the_climb_task_with_the_descend_target():
     act = rng.uniform(-1, 1, (3, 2)).astype(np.float32)
     np.testing.assert_array_equal(va.step(act)[0], vb.step(act)[0])
     text = flapenv.manual(flapenv.BIRD_DESCEND_ID)
-    assert "41.0°" in text and "45.5°" not in text and "``target=" not in text
+    assert "41.0°" in text and "45.5°" not in text and '``target="climb"``' not in text
+    assert "fixed by this id: ``target='descend'``" in text
 
 
 # -- the LQR designed around each task's target reaches it; the registered thresholds -----------

@@ -21,25 +21,19 @@ from typing import Optional
 
 import numpy as np
 
+from .. import checks
+
 __all__ = ["DiscreteGust", "GustSchedule", "Turbulence", "GUST_DIRECTIONS"]
 
 GUST_DIRECTIONS = ("vertical", "horizontal")
 
 
 def _num(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a real number, got {type(v).__name__}")
-    v = float(v)
-    if not np.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {v}")
-    return v
+    return checks.number(name, v)
 
 
 def _pos(name, v, allow_zero=False):
-    v = _num(name, v)
-    if v < 0 or (v == 0 and not allow_zero):
-        raise ValueError(f"{name} must be {'>= 0' if allow_zero else '> 0'} and finite, got {v}")
-    return v
+    return checks.number(name, v, lo=0.0, lo_open=not allow_zero)
 
 
 @dataclass(frozen=True)
@@ -132,7 +126,7 @@ class GustSchedule:
     direction: str = "vertical"
 
     def __post_init__(self):
-        if isinstance(self.count, bool) or not isinstance(self.count, (int, np.integer)):
+        if not checks.is_integer(self.count):
             raise TypeError(f"gust_schedule count must be an integer in [1, 50], got {type(self.count).__name__}")
         if not 1 <= self.count <= 50:
             raise ValueError(f"gust_schedule count must be in [1, 50], got {self.count}")

@@ -31,6 +31,8 @@ from typing import Optional
 
 import numpy as np
 
+from .. import checks
+
 __all__ = ["Realism", "parse_realism", "REALISM_KEYS"]
 
 REALISM_KEYS = ("obs_noise", "obs_delay", "act_noise", "act_delay", "act_lag", "terminate_on_violation",
@@ -38,19 +40,14 @@ REALISM_KEYS = ("obs_noise", "obs_delay", "act_noise", "act_delay", "act_lag", "
 
 
 def _nonneg_int(name, v, hi=100):
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v <= hi:
+    # a wrong type is a ValueError here too: a delay is a count of decisions, never 1.5
+    if not checks.is_integer(v):
         raise ValueError(f"realism {name} must be an integer in [0, {hi}] (decisions), got {v!r}")
-    return int(v)
+    return checks.integer(f"realism {name}", v, lo=0, hi=hi, unit="(decisions)")
 
 
 def _nonneg(name, v, hi=math.inf, open_lo=False):
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise TypeError(f"realism {name} must be a number, got {type(v).__name__}")
-    v = float(v)
-    if not (math.isfinite(v) and (v > 0 if open_lo else v >= 0) and v <= hi):
-        lo = "(0" if open_lo else "[0"
-        raise ValueError(f"realism {name} must be in {lo}, {hi:g}], got {v!r}")
-    return v
+    return checks.number(f"realism {name}", v, lo=0.0, hi=None if hi == math.inf else hi, lo_open=open_lo)
 
 
 @dataclass(frozen=True)

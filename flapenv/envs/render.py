@@ -11,6 +11,8 @@ import os
 
 import numpy as np
 
+from .. import checks
+
 __all__ = ["SideViewRenderer"]
 
 COLORS = {
@@ -52,8 +54,7 @@ class SideViewRenderer:
         import pygame  # imported lazily: only rendering needs it
 
         for name, v in (("width", width), ("height", height)):
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 64 <= v <= 4096:
-                raise ValueError(f"render {name} must be an integer in [64, 4096] pixels, got {v!r}")
+            checks.integer(f"render {name}", v, lo=64, hi=4096, unit="pixels")
         self.pg = pygame
         self.w, self.h = int(width), int(height)
         self.ppm = self.w / float(metres_across)

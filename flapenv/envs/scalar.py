@@ -186,3 +186,11 @@ class FlierEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _task_list() -> str:
+    return "\n    Tasks (``task=``; the manual of each: ``flapenv.manual(alias)``):\n\n" + "\n".join(
+        f"    * ``{t.alias}`` (``{t.id}``): {t.summary}" for t in registry.TASKS.values()) + "\n"
+
+
+FlierEnv.__doc__ += _task_list()

@@ -13,7 +13,7 @@ from .. import checks, registry
 from .config import check_action, check_seed, make_task_and_config
 from .control import ControlModel
 from .manual import manual
-from .scalar import observation_and_action_spaces
+from .scalar import _task_list, observation_and_action_spaces
 from .simulation import FlierCore
 
 __all__ = ["FlierVectorEnv"]
@@ -157,3 +157,6 @@ class FlierVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs):
         self._state = "closed"
+
+
+FlierVectorEnv.__doc__ += _task_list()
