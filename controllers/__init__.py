@@ -1,13 +1,19 @@
-"""Controllers for the flier environments.
+"""Controllers for the flier environments, in layers (each imports only those above it):
 
-Classical designs about the trim cycle — the averaged LQR (designed in discrete time on the
-zero-order-held averaged model, :mod:`controllers.averaged`), the Floquet-LQR on the cycle map
-(:mod:`controllers.linear`), integral action (:mod:`controllers.lqi`) and constrained periodic
-MPC (:mod:`controllers.mpc`) — and reinforcement learning with stable-baselines3 (PPO, SAC, TD3:
-:mod:`controllers.rl`, trained by ``train.py``, whose code is :mod:`controllers.training`), and
-sweeps of many seeds, methods and envs as Ray Tune trials (:mod:`controllers.sweep`).
+* :mod:`controllers.designs` — classical designs from a
+  :class:`~flapenv.envs.control.ControlModel`: averaged LQR (discrete, on the zero-order-held
+  averaged model), Floquet-LQR on the cycle map, integral action (LQI), constrained periodic MPC;
+* :mod:`controllers.policies` — the policies that run them on env observations;
+* :mod:`controllers.registry` — the controllers declared once (name → design → policy, kind,
+  supported fliers), read by the evaluator, the sweep and the video tool;
+* :mod:`controllers.benchmark` — seeded episodes and their statistics, the evaluation command
+  (``python -m controllers.evaluate``), the averaged LQR's gain sweep;
+* reinforcement learning with stable-baselines3 (PPO, SAC, TD3: :mod:`controllers.rl`, trained
+  by ``train.py``, whose code is :mod:`controllers.training`), and sweeps of many seeds,
+  methods and envs as Ray Tune trials (:mod:`controllers.sweep`).
 
 Every controller is a policy with the interface of a stable-baselines3 model,
 ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``, so one
-evaluation function (:func:`controllers.evaluate.evaluate_controller`) serves all of them.
+evaluation function (:func:`controllers.benchmark.episodes.evaluate_controller`) serves all of
+them.
 """

@@ -3,16 +3,17 @@ import numpy as np
 import pytest
 
 import flapenv
-from controllers.evaluate import evaluate_controller
-from controllers.linear import closed_loop_monodromy, floquet_lqr, interval_maps, periodic_dlqr
+from controllers.benchmark.episodes import evaluate_controller
+from controllers.designs.linear import closed_loop_monodromy, floquet_lqr, interval_maps, periodic_dlqr
 from controllers.policies import LinearPolicy, ZeroPolicy
+from flapenv.envs.control import ControlModel
 from flapenv.envs.hawkmoth import HawkmothTask
 
 
 @pytest.fixture(scope="module")
 def hawkmoth():
-    task = HawkmothTask()
-    maps = interval_maps(task, 4)
+    task = ControlModel.from_task(HawkmothTask())
+    maps = task.interval_maps()
     Q = np.diag(task.reward_weights / task.state_scale ** 2)
     R = np.diag(1.0 / task.action_scale ** 2)
     return task, maps, Q, R
@@ -70,10 +71,11 @@ def test_lqr_succeeds_where_open_loop_fails(hawkmoth):
 def designs(request):
     import gymnasium as gym
 
-    from controllers.evaluate import ALIASES, classical_designs
+    from controllers.benchmark.evaluate import classical_designs
+    from flapenv.registry import TASKS
 
-    env = gym.make(ALIASES[request.param]).unwrapped
-    return request.param, env.task, classical_designs(request.param, env.task, env.core.cfg.decisions_per_wingbeat)
+    model = ControlModel.from_env(gym.make(TASKS[request.param].id).unwrapped)
+    return request.param, model, classical_designs(model)
 
 
 def test_averaged_lqr_stabilises_averaged_and_full_system(designs):
@@ -96,11 +98,11 @@ def test_floquet_lqr_stabilises_both_models(designs):
 
 
 def test_ppo_smoke_train_save_reload_evaluate(tmp_path):
-    from controllers.rl import PPOConfig, SB3Policy, make_ppo, make_training_env
+    from controllers.rl import PPOConfig, SB3Policy, make_model, make_training_env
 
     cfg = PPOConfig(n_envs=8, n_steps=32, batch_size=64, n_epochs=1, total_timesteps=512)
     env = make_training_env(flapenv.HAWKMOTH_ID, cfg.n_envs, seed=0)
-    model = make_ppo(env, cfg, seed=0)
+    model = make_model("ppo", env, cfg, seed=0)
     model.learn(total_timesteps=cfg.total_timesteps)
     assert model.num_timesteps >= 512
     model.save(tmp_path / "m")
@@ -114,7 +116,7 @@ def test_ppo_smoke_train_save_reload_evaluate(tmp_path):
     np.testing.assert_allclose(a1, a2, atol=1e-6)  # the saved statistics are the live ones
 
 
-# --- issue 10, point 16: controllers.evaluate refuses a run it cannot evaluate faithfully -------
+# --- the evaluator refuses a run it cannot evaluate faithfully --------------------------------
 def _saved_untrained(env_id, run_dir, algo="ppo", seed=0):
     from controllers.rl import PPOConfig, SACConfig, make_model, make_training_env, save_pair
 
@@ -137,28 +139,25 @@ def saved_runs(tmp_path_factory):
     point_latest(root / "hawkmoth__ppo" / "latest", root / "hawkmoth__ppo__s0__20250101-000000")
     _saved_untrained(flapenv.HAWKMOTH_ID, root / "hawkmoth__ppo__s1__20250101-000001", seed=1)
     _saved_untrained(flapenv.HAWKMOTH_ID, root / "sac_zip_only", algo="sac")  # no run JSON: algo from the zip
-    _saved_untrained(flapenv.BIRD_ID, root / "swapped" / "hawkmoth")  # older layout, a bird model in the hawkmoth slot
+    _saved_untrained(flapenv.BIRD_ID, root / "swapped" / "hawkmoth__ppo__s0__20250101-000000")  # a bird model
+    point_latest(root / "swapped" / "hawkmoth__ppo" / "latest",  # ... in the hawkmoth slot
+                 root / "swapped" / "hawkmoth__ppo__s0__20250101-000000")
     return root
 
 
 def test_default_agents_follow_the_latest_pointer(saved_runs, tmp_path):
-    from controllers.evaluate import default_agents
-    from controllers.rl import SB3Policy
+    from controllers.benchmark.evaluate import default_agents
 
     (label, pol), = default_agents("hawkmoth", saved_runs)
     assert label == "PPO" and pol.vn is not None and "s0__" in pol.source
     assert default_agents("bird", saved_runs) == []  # no bird run: agents are left out, as before
-    # the older layout runs/<env>/model.zip is still found
-    legacy = tmp_path / "legacy"
-    _saved_untrained(flapenv.HAWKMOTH_ID, legacy / "hawkmoth")
-    (label, pol), = default_agents("hawkmoth", legacy)
-    assert isinstance(pol, SB3Policy) and label == "PPO"
 
 
 def test_evaluate_refuses_run_without_vecnormalize(saved_runs, tmp_path):
     import shutil
 
-    from controllers.evaluate import default_agents, main
+    from controllers.benchmark.evaluate import default_agents
+    from controllers.evaluate import main
 
     d = tmp_path / "hawkmoth__ppo__s0__20250101-000000"
     d.mkdir()
@@ -176,24 +175,25 @@ def test_evaluate_refuses_run_without_vecnormalize(saved_runs, tmp_path):
 
 
 def test_evaluate_refuses_model_of_another_env(saved_runs):
-    from controllers.evaluate import default_agents
+    from controllers.benchmark.evaluate import default_agents
     from controllers.rl import SB3Policy
 
     # before: a numpy broadcast error deep inside the episode loop
     with pytest.raises(ValueError, match=r"observation shape \(8,\).*HawkmothHover.*\(10,\)"):
         default_agents("hawkmoth", saved_runs / "swapped")
-    run = saved_runs / "swapped" / "hawkmoth"
+    run = saved_runs / "swapped" / "hawkmoth__ppo__s0__20250101-000000"
     pol = SB3Policy.load(run / "model.zip", run / "vecnormalize.pkl")
     with pytest.raises(ValueError, match="another environment"):
         evaluate_controller(pol, flapenv.HAWKMOTH_ID, 2, seed=0, max_episode_steps=2)
 
 
 def test_agent_of_any_sb3_algorithm_from_a_bare_zip(saved_runs):
-    from controllers.evaluate import load_agent
+    from controllers.benchmark.evaluate import load_agent
     from controllers.rl import detect_algo
 
     zp = saved_runs / "sac_zip_only" / "model.zip"
-    assert detect_algo(zp) == "sac" and detect_algo(saved_runs / "swapped" / "hawkmoth" / "model.zip") == "ppo"
+    assert detect_algo(zp) == "sac"
+    assert detect_algo(saved_runs / "swapped" / "hawkmoth__ppo__s0__20250101-000000" / "model.zip") == "ppo"
     (env_id, label, pol), = load_agent(str(zp), [flapenv.HAWKMOTH_ID, flapenv.BIRD_ID])  # env from the spaces
     assert (env_id, label, type(pol.model).__name__) == (flapenv.HAWKMOTH_ID, "SAC", "SAC")
     assert load_agent(str(zp), [flapenv.BIRD_ID]) == []  # trained on an env outside --env
@@ -235,7 +235,7 @@ def test_evaluate_command_pools_seeds_and_takes_a_policy_factory(saved_runs, tmp
 def test_confidence_intervals():
     from scipy.stats import binomtest, t
 
-    from controllers.evaluate import pool_runs, t_interval, wilson_interval
+    from controllers.benchmark.episodes import pool_runs, t_interval, wilson_interval
 
     ci = binomtest(7, 20).proportion_ci(method="wilson")
     assert wilson_interval(7, 20) == pytest.approx((ci.low, ci.high))
@@ -269,13 +269,12 @@ def test_evaluator_scores_the_terminal_step_of_a_crashing_member():
     envelope), not the fresh episode's near-zero one."""
     import gymnasium as gym
 
-    from controllers.evaluate import evaluate_controller
     from controllers.policies import ZeroPolicy
 
     out = evaluate_controller(ZeroPolicy(2), flapenv.HAWKMOTH_ID, n_episodes=4, seed=0, record=4,
                           env_kwargs={"perturbation": 3.0, "perturbation_direction": "unstable"})
     assert out["terminated_rate"] == 1.0
-    bound = gym.make(flapenv.HAWKMOTH_ID).unwrapped.core.env_bound
+    bound = ControlModel.from_env(gym.make(flapenv.HAWKMOTH_ID).unwrapped).envelope
     traj = out["trajectories"]  # (steps, members, n), NaN after the episode ended
     for i in range(traj.shape[1]):
         last = traj[np.flatnonzero(np.all(np.isfinite(traj[:, i]), axis=1))[-1], i]
@@ -283,8 +282,6 @@ def test_evaluator_scores_the_terminal_step_of_a_crashing_member():
 
 
 def test_evaluator_reports_constraint_violations_and_margins():
-    from controllers.evaluate import evaluate_controller
-
     crash = evaluate_controller(ZeroPolicy(2), flapenv.HAWKMOTH_ID, n_episodes=4, seed=0,
                                 env_kwargs={"perturbation": 3.0, "perturbation_direction": "unstable"})
     assert crash["violation_rate"] > 0 and crash["min_worst_margin"] < 0  # every episode leaves the envelope
@@ -294,7 +291,7 @@ def test_evaluator_reports_constraint_violations_and_margins():
 
 
 def test_summary_table_of_a_saved_evaluation():
-    from controllers.evaluate import summary_table
+    from controllers.benchmark.evaluate import summary_table
 
     r = {"success_rate": 1.0, "mean_cost": 1.7234, "violation_rate": 0.0,
          "gust": {"success_rate": 0.4, "mean_cost": 240.0, "violation_rate": 0.006}}

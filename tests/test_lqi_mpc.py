@@ -1,21 +1,20 @@
-"""Issue 12, Controllers: the sampled-data averaged LQR, integral action (LQI) and constrained
-periodic MPC. Few episodes and short horizons: the file runs in well under a minute."""
+"""The sampled-data averaged LQR, integral action (LQI) and constrained periodic MPC. Few
+episodes and short horizons: the file runs in well under a minute."""
 
 import numpy as np
 import pytest
 import gymnasium as gym
 
 import flapenv
-from controllers.averaged import averaged_design, averaged_gain_sweep, averaged_model, input_prediction_error
-from controllers.linear import (closed_loop_monodromy, floquet_lqr, integrator_maps, interval_maps,
-                                periodic_dlqr, task_weights, zoh_discretize)
-from controllers.lqi import lqi_design, steady_state_deviation
+from controllers.benchmark.episodes import evaluate_controller as evaluate
+from controllers.benchmark.episodes import steady_state_deviation
+from controllers.benchmark.gain_sweep import averaged_gain_sweep
+from controllers.designs.averaged import averaged_design, averaged_model, input_prediction_error
+from controllers.designs.linear import (closed_loop_monodromy, floquet_lqr, integrator_maps, interval_maps,
+                                        periodic_dlqr, task_weights, zoh_discretize)
+from controllers.designs.lqi import lqi_design
 from controllers.policies import LinearPolicy, LQIPolicy, MPCPolicy
-
-try:  # renamed by another change; either name serves
-    from controllers.evaluate import evaluate_controller as evaluate
-except ImportError:  # pragma: no cover
-    from controllers.evaluate import evaluate_policy as evaluate
+from flapenv.envs.control import ControlModel
 
 IDS = {"hawkmoth": flapenv.HAWKMOTH_ID, "bird": flapenv.BIRD_ID}
 D_ENV = {"hawkmoth": 4, "bird": 2}
@@ -24,8 +23,8 @@ D_ENV = {"hawkmoth": 4, "bird": 2}
 @pytest.fixture(scope="module", params=["hawkmoth", "bird"])
 def flier(request):
     alias = request.param
-    task = gym.make(IDS[alias]).unwrapped.task
-    return alias, task, interval_maps(task, D_ENV[alias])
+    task = ControlModel.from_env(gym.make(IDS[alias]).unwrapped)
+    return alias, task, task.interval_maps()
 
 
 # --- 1. averaged LQR designed on the sampled-and-held averaged model ---------------------------
@@ -59,7 +58,7 @@ def test_averaging_needs_the_whole_wingbeat_hold_on_the_hawkmoth():
     """The breakdown the gain sweep shows: VOC averaging describes the stroboscopic map, so the
     same averaged design with the input held half a wingbeat leaves the real flier unstable,
     and the U2 column of the true half-beat maps flips sign between the half-beats."""
-    task = gym.make(IDS["hawkmoth"]).unwrapped.task
+    task = ControlModel.from_env(gym.make(IDS["hawkmoth"]).unwrapped)
     rows = averaged_gain_sweep(task, holds=(1, 2), scales=(1.0, 1e-2))
     by = {(r["hold"], r["R_scale"]): r for r in rows}
     assert by[1, 1.0]["stable"] and abs(by[1, 1.0]["rel_error"]) < 0.05
@@ -78,9 +77,9 @@ def test_plot_gain_sweep_draws_every_hold():
     import matplotlib
 
     matplotlib.use("Agg")
-    from controllers.averaged import plot_gain_sweep
+    from controllers.benchmark.gain_sweep import plot_gain_sweep
 
-    task = gym.make(IDS["bird"]).unwrapped.task
+    task = ControlModel.from_env(gym.make(IDS["bird"]).unwrapped)
     rows = averaged_gain_sweep(task, holds=(1, 2), scales=(1.0, 0.1))
     assert {r["hold"] for r in rows} == {1, 2} and len(rows) == 4
     fig = plot_gain_sweep(rows, title="bird")
@@ -88,7 +87,7 @@ def test_plot_gain_sweep_draws_every_hold():
 
 
 def test_averaged_lqr_succeeds_nominal_and_gust(flier):
-    from controllers.evaluate import SCENARIOS
+    from controllers.benchmark.evaluate import SCENARIOS
 
     alias, task, _ = flier
     pol = LinearPolicy.from_design(averaged_design(task), task)
@@ -122,9 +121,9 @@ def test_averaged_hawkmoth_cannot_integrate_pitch():
     """In the averaged model a constant U2 is a time shift of the drive (no steady effect): with
     a θ integrator the augmented sampled model has an uncontrollable mode at 1 (PBH rank test in
     normalised units), so the averaged LQI integrates z only."""
-    from controllers.lqi import output_matrix
+    from controllers.designs.lqi import output_matrix
 
-    task = gym.make(IDS["hawkmoth"]).unwrapped.task
+    task = ControlModel.from_env(gym.make(IDS["hawkmoth"]).unwrapped)
     am = averaged_model(task)
     T = task.trim.period
     Ad, Bd = zoh_discretize(am.A, am.B, T)
@@ -150,7 +149,7 @@ def test_averaged_hawkmoth_cannot_integrate_pitch():
     ("bird", "averaged", dict(input_offset=[[0.0, 0.005], [0.0, -0.005]])),
 ])
 def test_lqi_removes_the_steady_offset(alias, kind, cases):
-    task = gym.make(IDS[alias]).unwrapped.task
+    task = ControlModel.from_env(gym.make(IDS[alias]).unwrapped)
     maps = interval_maps(task, D_ENV[alias])
     Q, R = task_weights(task)
     lqr_des = floquet_lqr(maps, Q, R) if kind == "floquet" else averaged_design(task)
@@ -163,7 +162,7 @@ def test_lqi_removes_the_steady_offset(alias, kind, cases):
 
 
 def test_lqi_policy_memory_per_member_and_reset():
-    task = gym.make(IDS["hawkmoth"]).unwrapped.task
+    task = ControlModel.from_env(gym.make(IDS["hawkmoth"]).unwrapped)
     des = lqi_design(task, "floquet")
     pol = LQIPolicy.from_design(des, task)
     obs = np.zeros((3, 10), np.float32)
@@ -193,11 +192,11 @@ def test_lqi_policy_memory_per_member_and_reset():
 @pytest.fixture(scope="module")
 def hawk_mpc():
     pytest.importorskip("osqp")
-    from controllers.mpc import PeriodicMPC
+    from controllers.designs.mpc import PeriodicMPC
 
-    task = gym.make(IDS["hawkmoth"]).unwrapped.task
-    maps = interval_maps(task, 4)
-    return task, maps, PeriodicMPC.from_task(task, maps=maps, horizon_wingbeats=2)
+    task = ControlModel.from_env(gym.make(IDS["hawkmoth"]).unwrapped)
+    maps = task.interval_maps()
+    return task, maps, PeriodicMPC.from_model(task, maps=maps, horizon_wingbeats=2)
 
 
 def test_mpc_equals_floquet_lqr_without_active_constraints(hawk_mpc):
@@ -244,12 +243,12 @@ def test_mpc_succeeds_where_the_saturating_lqr_fails():
     in the problem) keeps them, at lower cost."""
     pytest.importorskip("osqp")
     kw = {"action_fraction": 0.005, "perturbation": 2.5, "perturbation_direction": "unstable"}
-    task = gym.make(IDS["hawkmoth"], action_fraction=0.005).unwrapped.task
+    task = ControlModel.from_env(gym.make(IDS["hawkmoth"], action_fraction=0.005).unwrapped)
     maps = interval_maps(task, 4)
     Q, R = task_weights(task)
     lqr = evaluate(LinearPolicy.from_design(floquet_lqr(maps, Q, R), task), IDS["hawkmoth"], 12, seed=20_000,
                    env_kwargs=kw)
-    pol = MPCPolicy.from_task(task, maps=maps, horizon_wingbeats=2)
+    pol = MPCPolicy.from_model(task, maps=maps, horizon_wingbeats=2)
     mpc = evaluate(pol, IDS["hawkmoth"], 12, seed=20_000, env_kwargs=kw)
     assert lqr["mean_effort"] > 0.1  # the LQR saturates
     assert lqr["success_rate"] <= 0.75 and mpc["success_rate"] == 1.0, (lqr["success_rate"], mpc["success_rate"])

@@ -1,0 +1,509 @@
+"""Evaluate policies on the flier environments.
+
+``python -m controllers.evaluate`` compares open loop, averaged LQR, Floquet-LQR, LQI, MPC and
+trained agents (any stable-baselines3 algorithm, or any object with ``predict``) on every
+registered task (:data:`flapenv.registry.TASKS`: the regulation tasks and the tasks beyond
+regulation, each design made around the task's target cycle; the controllers are those of
+:mod:`controllers.registry`) —
+success rate, mean time in the envelope, mean cost, control effort, robustness to gusts and
+parameter randomisation, each with a 95 % confidence interval — and the closed-loop Floquet
+multipliers each classical design predicts versus those measured on the full periodic model. It
+writes a Markdown table, ``--json`` and plots.
+
+Examples::
+
+    python -m controllers.evaluate                       # everything; agents: runs/<env>__<algo>/latest
+    python -m controllers.evaluate --env hawkmoth --controllers agents --no-multipliers \\
+        --agent runs/hawkmoth__sac/latest --agent runs/hawkmoth__td3__s0__20250101-120000
+    python -m controllers.evaluate --agent 'runs/hawkmoth__sac__s*' --controllers agents   # seeds pooled
+    python -m controllers.evaluate --agent mypkg.policies:make_policy       # factory(env_id) -> predict()
+
+Scenarios (:data:`SCENARIOS`): nominal, one 1 − cos gust, ±10 % parameters, and a large start (4
+along the unstable Floquet mode) where the inputs saturate (MPC vs the LQRs).
+
+Success: the flier stays inside the envelope for the whole episode and ends near the trim cycle:
+the reward's weighted deviation ``sqrt(Σ wᵢ (δxᵢ/sᵢ)²) ≤ near`` at the last decision (default
+0.5, the size of the default initial perturbation).
+
+Confidence intervals (95 %): over the episodes of one policy, the Wilson score interval for the
+success rate and Student's t interval for the mean cost and the mean time in the envelope; when
+several training runs (seeds) of one algorithm on one env are given, the t interval over the
+runs' own means (each run evaluated on the same seeded episodes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import importlib
+import inspect
+import json
+import re
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from tqdm.auto import tqdm
+
+import flapenv  # noqa: F401  (registers the ids)
+from flapenv.registry import TASKS
+from flapenv.registry import task as task_spec
+from flapenv.envs.control import ControlModel, as_control_model
+from flapenv.jsonio import write_json
+
+from .. import registry as controllers
+from ..designs.averaged import averaged_design
+from ..designs.linear import closed_loop_monodromy, floquet_lqr, task_weights
+from ..rl import SB3Policy, latest_pointer
+from .episodes import CONSTRAINT_KEYS, POOLED, evaluate_controller, pool_runs, t_interval, wilson_interval
+from .gain_sweep import averaged_gain_sweep
+
+__all__ = ["evaluate_controller", "wilson_interval", "t_interval", "pool_runs", "load_agent", "default_agents",
+           "classical_designs", "summary_table", "SCENARIOS", "SCENARIO_KWARGS", "CONTROLLERS", "main"]
+
+
+# ---------------------------------------------------------------------------------------------
+# the scenarios
+# ---------------------------------------------------------------------------------------------
+_GUST = {
+    # 1 − cos vertical gusts, onset at a random time early in the episode: hawkmoth 0.5 m/s
+    # over 4 wingbeats (about half its hover induced velocity, sqrt(mg / 2ρπR²) ≈ 0.9 m/s);
+    # bird 2 m/s over 2 wingbeats (about 10 % of its 19 m/s airspeed)
+    "hawkmoth": {"gust": {"amplitude": 0.5, "duration": 0.152, "start_range": (0.0, 0.4)}},
+    "bird": {"gust": {"amplitude": 2.0, "duration": 0.5, "start_range": (0.0, 2.5)}},
+}
+_RANDOMIZED = {
+    "hawkmoth": {"randomize": {"mass": 0.1, "inertia": 0.1}},
+    "bird": {"randomize": {"mass": 0.1, "inertia": 0.1, "root_offset": 0.005}},
+}
+#: MPC vs LQR where the inputs saturate: a start 4 (8 success radii) along the unstable Floquet
+#: mode at the nominal authority. Measured (50 episodes): at 1.5-2 under 2 % of the action
+#: components reach the bounds on either flier, at 4 the bird's Floquet LQR and MPC sit on a bound
+#: in 9 % of them and the hawkmoth's averaged LQR in 18 % (it loses 84 % of the episodes), while
+#: the hawkmoth's Floquet LQR stays below 1 % (its unstable pair is cheap to control).
+_LARGE = {"perturbation": 4.0, "perturbation_direction": "unstable"}
+
+#: env kwargs of each scenario per flier
+SCENARIO_KWARGS = {
+    "nominal": {"hawkmoth": {}, "bird": {}},
+    "gust": _GUST,
+    "randomized": _RANDOMIZED,
+    "large_perturbation": {"hawkmoth": _LARGE, "bird": _LARGE},
+}
+#: scenarios: env kwargs per task alias, for the tasks that run the scenario
+#: (:attr:`flapenv.registry.TaskSpec.scenarios`: the gust-schedule tasks have their gusts already)
+SCENARIOS = {sc: {a: kw[s.flier] for a, s in TASKS.items() if sc in s.scenarios}
+             for sc, kw in SCENARIO_KWARGS.items()}
+
+
+
+def classical_designs(model, r_scale=None, multipliers=True):
+    """Averaged LQR and Floquet-LQR of a ControlModel (or a task), with predicted and
+    (``multipliers``) measured closed-loop multipliers:
+    ``out["designs"][name] = (design, measured μ or None, residual)``, ``out["maps"]``,
+    ``out["averaged_model"]``.
+
+    The averaged LQR is designed from the averaged model only, in discrete time on its
+    zero-order-held linearisation (:func:`controllers.designs.averaged.averaged_design`; hold and
+    R from :data:`controllers.designs.averaged.AVERAGED_DLQR_SETTINGS`, ``r_scale`` overrides the
+    R multiplier).
+    """
+    model = as_control_model(model)
+    am, maps = model.averaged_model(), model.interval_maps()
+    out = {"averaged_model": am, "maps": maps, "designs": {}}
+    for des in (averaged_design(model, r_scale=r_scale, model=am), floquet_lqr(maps, *task_weights(model))):
+        mu, resid = None, None
+        if multipliers:
+            mu, _, resid = closed_loop_monodromy(model, des.K, saturate=False)
+        out["designs"][des.name] = (des, mu, resid)
+    return out
+
+
+def summary_table(data, scenarios=None):
+    """The compact Markdown table of a saved evaluation (``--json`` output): per env and
+    controller, success, mean cost and violation rate in each scenario (README's table)."""
+    res = data["results"]
+    scen = list(scenarios or SCENARIOS)
+    head = " / ".join(sc.replace("_perturbation", "") for sc in scen)
+    names = {"averaged_lqi": "averaged LQI", "floquet_lqi": "Floquet LQI", "mpc": "MPC"}
+    lines = [f"| env | controller | success {head} | mean cost {head} | violation rate {head} |",
+             "|---|---|---|---|---|"]
+    alias = {s.id: a for a, s in TASKS.items()}
+
+    def cell(d, key, fmt):
+        return "—" if d is None or d.get(key) is None else format(d[key], fmt)
+
+    for env_id, rows in res.items():
+        for key, r in rows.items():
+            per = [r if sc == "nominal" else r.get(sc) for sc in scen]
+            succ = " / ".join("—" if d is None else f"{100 * d['success_rate']:.0f}" for d in per) + " %"
+            lines.append(f"| {alias.get(env_id, env_id)} | {names.get(key, key.replace('_', ' '))} | {succ} | "
+                         f"{' / '.join(cell(d, 'mean_cost', '.3g') for d in per)} | "
+                         f"{' / '.join(cell(d, 'violation_rate', '.3f') for d in per)} |")
+    return "\n".join(lines) + "\n"
+
+
+
+# ---------------------------------------------------------------------------------------------
+# agents: saved SB3 runs of any algorithm, or a factory of predict()-objects
+# ---------------------------------------------------------------------------------------------
+#: the rows ``--controllers`` picks from: the classical controllers and the trained agents
+CONTROLLERS = (*controllers.names("classical"), "agents")
+_FACTORY_RE = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*")
+
+
+def _env_of(policy, env_ids):
+    """The env an SB3 policy belongs to: its run's ``env_id``, else the only env of
+    ``env_ids`` whose spaces it fits (None when it fits none)."""
+    env_id = policy.meta.get("env_id")
+    if env_id:
+        return env_id
+    fits = []
+    for e in env_ids:
+        env = gym.make(e)
+        try:
+            policy.check_compatible(env.observation_space, env.action_space, e)
+            fits.append(e)
+        except ValueError:
+            pass
+        finally:
+            env.close()
+    return fits[0] if len(fits) == 1 else None
+
+
+def load_agent(spec, env_ids):
+    """The policies an ``--agent`` spec names, as ``[(env_id, label, policy), ...]``.
+
+    ``spec`` is ``[LABEL=]PATH`` — a run directory, a ``latest`` pointer, or a model ``.zip`` of
+    any stable-baselines3 algorithm (the algorithm read from the run or the model file; the
+    ``VecNormalize`` statistics paired with the model are loaded, a model without them is
+    refused) — or ``[LABEL=]module:factory``, where ``factory(env_id)`` (or ``factory()``)
+    returns an object with ``predict(obs, deterministic=True) -> (actions, state)`` for a batch of
+    observations; it is evaluated on every env of ``env_ids``. Labels default to the algorithm
+    name (``PPO``, ``SAC``, ...) or the factory's ``name`` attribute or ``module:factory``.
+
+    Raises FileNotFoundError / ValueError / ImportError / AttributeError / TypeError naming the
+    problem; an SB3 agent trained on an env outside ``env_ids`` gives ``[]``.
+    """
+    label, _, target = spec.rpartition("=") if "=" in spec and not Path(spec).exists() else ("", "", spec)
+    if _FACTORY_RE.fullmatch(target) and not Path(target).exists():
+        mod_name, _, attr = target.partition(":")
+        obj = importlib.import_module(mod_name)
+        for part in attr.split("."):
+            obj = getattr(obj, part)
+        if not callable(obj):
+            raise TypeError(f"{target} is not callable")
+        try:
+            takes_env = len(inspect.signature(obj).parameters) > 0
+        except (TypeError, ValueError):
+            takes_env = True
+        out = []
+        for e in env_ids:
+            pol = obj(e) if takes_env else obj()
+            if not callable(getattr(pol, "predict", None)):
+                raise TypeError(f"{target}({e!r}) returned {type(pol).__name__}, which has no predict(obs, deterministic=True)")
+            out.append((e, label or getattr(pol, "name", None) or target, pol))
+        return out
+    pol = SB3Policy.from_run(target)
+    env_id = _env_of(pol, env_ids)
+    if env_id is None or env_id not in env_ids:
+        return []
+    pol.check_compatible(*_spaces(env_id), env_id)
+    pol.name = label or pol.name
+    return [(env_id, pol.name, pol)]
+
+
+def _expand_agents(specs):
+    """``--agent`` values with shell-style patterns (``'runs/hawkmoth__ppo__s*'``, quoted so that
+    the shell leaves them) expanded to the matching paths, sorted; a spec that names an existing
+    path, or matches nothing, is kept as it is (and refused later if it is not an agent)."""
+    out = []
+    for spec in specs:
+        label, eq, target = spec.rpartition("=") if "=" in spec and not Path(spec).exists() else ("", "", spec)
+        matches = sorted(glob.glob(target)) if glob.has_magic(target) and not Path(target).exists() else []
+        out += [f"{label}{eq}{m}" for m in matches] or [spec]
+    return out
+
+
+def _spaces(env_id):
+    env = gym.make(env_id)
+    try:
+        return env.observation_space, env.action_space
+    finally:
+        env.close()
+
+
+def default_agents(alias, runs):
+    """The latest saved run of each trained controller (:func:`controllers.registry.names`
+    ``("trained")``) on env ``alias``: ``<runs>/<alias>__<algo>/latest``. Returns
+    ``[(label, policy), ...]``; raises like :func:`load_agent` for a run it cannot evaluate
+    faithfully (no statistics, another env)."""
+    env_id = task_spec(alias).id
+    out = []
+    for algo in controllers.names("trained"):
+        ptr = latest_pointer(runs, alias, algo)
+        if not (ptr.is_symlink() or ptr.exists()):  # train.py names runs of ids without an alias by the id
+            ptr = latest_pointer(runs, env_id.replace("/", "_"), algo)
+        if ptr.is_symlink() or ptr.exists():
+            pol = controllers.controller(algo).load(ptr, env_id=env_id)
+            out.append((pol.name, pol))
+    return out
+
+
+def _pct(r, key="success_rate"):
+    lo, hi = r.get(key + "_ci95", (float("nan"),) * 2)
+    ci = f" [{lo:.0%}, {hi:.0%}]" if np.isfinite(lo) else ""
+    return f"{r[key]:.0%}{ci}"
+
+
+def _num(r, key, ci_key, fmt):
+    lo, hi = r.get(ci_key, (float("nan"),) * 2)
+    ci = f" [{lo:{fmt}}, {hi:{fmt}}]" if np.isfinite(lo) else ""
+    return f"{r[key]:{fmt}}{ci}"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m controllers.evaluate", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--env", nargs="+", default=list(TASKS), choices=list(TASKS))
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=20_000)
+    ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS,
+                    help="which rows to run (default: all)")
+    ap.add_argument("--agent", action="append", default=None, metavar="[LABEL=]RUN|MODEL.zip|module:factory",
+                    help="an agent to evaluate (repeatable): a train.py run directory or latest pointer or an SB3 "
+                         "model .zip of any algorithm (its VecNormalize statistics required; a quoted pattern such as "
+                         "'runs/hawkmoth__ppo__s*' adds every match), or module:factory "
+                         "returning a predict()-policy; runs of one algorithm on one env are pooled over seeds. "
+                         "Default: <runs>/<env>__<algo>/latest for ppo, sac, td3")
+    ap.add_argument("--runs", dest="runs", type=Path, default=Path("runs"),
+                    help="where train.py keeps its runs (default runs)")
+    ap.add_argument("--no-multipliers", action="store_true", help="skip the closed-loop Floquet multiplier analysis")
+    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--figures", type=Path, default=None)
+    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS))
+    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--summary", type=Path, metavar="JSON",
+                    help="only print the compact table (success, cost, violation rate per scenario) of a saved --json")
+    args = ap.parse_args(argv)
+    if args.summary is not None:
+        try:
+            data = json.loads(args.summary.read_text())
+        except (OSError, ValueError) as exc:
+            ap.error(f"--summary {args.summary}: {exc}")
+        print(summary_table(data))
+        return 0
+    if args.episodes < 1:
+        ap.error("--episodes must be >= 1")
+    env_ids = [task_spec(a).id for a in args.env]
+    ctrl = set(args.controllers)
+    agents = {e: {} for e in env_ids}  # env_id -> label -> [policy per run]
+    if "agents" in ctrl:  # before the (slow) designs: refuse a bad run at once
+        if args.agent:
+            for spec in _expand_agents(args.agent):
+                try:
+                    found = load_agent(spec, env_ids)
+                except (FileNotFoundError, ValueError, ImportError, AttributeError, TypeError) as exc:
+                    ap.error(f"--agent {spec}: {exc}")
+                if not found:
+                    print(f"(--agent {spec}: trained on an env outside --env {' '.join(args.env)}; left out)")
+                for env_id, label, pol in found:
+                    agents[env_id].setdefault(label, []).append(pol)
+        else:
+            for alias in args.env:
+                try:
+                    found = default_agents(alias, args.runs)
+                except (FileNotFoundError, ValueError) as exc:
+                    ap.error(f"agent for {alias}: {exc}")
+                if not found:
+                    print(f"(no trained agent for {alias}: no {args.runs}/{alias}__<algo>/latest; run train.py first)")
+                for label, pol in found:
+                    agents[task_spec(alias).id].setdefault(label, []).append(pol)
+
+    classical = [c for c in CONTROLLERS[:-1] if c in ctrl]
+    total = sum((sum(controllers.controller(c).supports(a) for c in classical) + sum(len(v) for v in agents[e].values()))
+                * sum(a in SCENARIOS[sc] for sc in args.scenarios) for a, e in zip(args.env, env_ids))
+    bar = tqdm(total=total, unit="eval", disable=True if args.no_progress else None)
+    results, multipliers, lines = {}, {}, []
+    for alias in args.env:
+        env_id = task_spec(alias).id
+        env = gym.make(env_id).unwrapped
+        model = ControlModel.from_env(env)
+        env.close()
+        rows = {}  # key -> (label, [policies])
+        bar.set_description(f"{alias}: designs")
+        for name in classical:
+            spec = controllers.controller(name)
+            if spec.supports(model):
+                rows[spec.key] = (spec.label, [spec.build(model)])
+        if not args.no_multipliers:
+            cd = classical_designs(model, multipliers=True)
+            multipliers[env_id] = _multipliers(model, cd, sweep=alias in ("hawkmoth", "bird"))
+        mult = multipliers.get(env_id)
+        for label, pols in agents[env_id].items():
+            rows[label.replace(" ", "_")] = (label, pols)
+        res_env = {}
+        for key, (label, pols) in rows.items():
+            res_env[key] = {}
+            for sc in args.scenarios:
+                if alias not in SCENARIOS[sc]:
+                    continue
+                bar.set_description(f"{alias}: {label}, {sc}")
+                per_run = []
+                for pol in pols:
+                    per_run.append(evaluate_controller(pol, env_id, args.episodes, seed=args.seed,
+                                                       env_kwargs=SCENARIOS[sc][alias], record=1 if sc == "nominal" else 0))
+                    bar.update(1)
+                trajs = [r.pop("trajectories", None) for r in per_run]
+                r = pool_runs(per_run)
+                if len(pols) > 1:
+                    r["per_run"] = [dict(source=getattr(p, "source", None), **{k: x[k] for k in POOLED})
+                                    for p, x in zip(pols, per_run)]
+                if sc == "nominal":
+                    res_env[key].update({k: v for k, v in r.items() if k != "dt"})
+                    res_env[key]["_trajectory"] = trajs[0]
+                else:
+                    res_env[key][sc] = {k: r[k] for k in (*POOLED, *POOLED.values(), *CONSTRAINT_KEYS) if k in r}
+                name = label if len(pols) == 1 else f"{label} ({len(pols)} runs)"
+                lines.append((env_id, name, sc, r))
+        results[env_id] = res_env
+        if args.figures:
+            _figures(args.figures, alias, model, mult, res_env)
+    bar.close()
+
+    print("| env | controller | scenario | success [95 % CI] | time in envelope [s] | mean cost [95 % CI] | mean effort "
+          "| violation rate | worst margin (mean / min) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    nan = float("nan")
+    for env_id, name, sc, r in lines:
+        print(f"| {env_id} | {name} | {sc} | {_pct(r)} | {r['mean_time_in_envelope_s']:.2f} / {r['episode_s']:.2f} | "
+              f"{_num(r, 'mean_cost', 'mean_cost_ci95', '.3g')} | {r['mean_effort']:.4f} | "
+              f"{r.get('violation_rate', nan):.3f} | {r.get('mean_worst_margin', nan):.2f} / "
+              f"{r.get('min_worst_margin', nan):.2f} |")
+    if any(" runs)" in ln[1] for ln in lines):
+        print("(n runs: mean over the training runs, 95 % t interval over the runs)")
+    if multipliers:
+        print("\nClosed-loop Floquet multipliers (spectral radius): predicted by the design vs measured on the full model")
+        print("| env | controller | predicted | measured |")
+        print("|---|---|---|---|")
+    for env_id, mult in multipliers.items():
+        ol = mult["open_loop"]
+        print(f"| {env_id} | open loop (averaged vs Floquet) | {np.max(np.abs(ol['averaged_predicted_multipliers'])):.4f} | "
+              f"{np.max(np.abs(ol['floquet'])):.4f} |")
+        for name in ("averaged LQR", "Floquet LQR"):
+            m = mult[name]
+            print(f"| {env_id} | {name} | {m['predicted_spectral_radius']:.4f} | {m['measured_spectral_radius']:.4f} |")
+        for s in mult.get("averaged_LQR_gain_sweep", ()):
+            print(f"| {env_id} | averaged LQR, hold T/{s['hold']}, R × {s['R_scale']:g} | {s['predicted_spectral_radius']:.4f} | "
+                  f"{s['measured_spectral_radius']:.4f} |")
+    if args.json:
+        clean = {e: {c: {k: v for k, v in d.items() if not k.startswith("_")} for c, d in r.items()} for e, r in results.items()}
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        write_json(args.json, {"results": clean, "multipliers": multipliers, "episodes": args.episodes,
+                               "seed": args.seed})
+        print(f"\nwrote {args.json}")
+    return 0
+
+
+def _multipliers(task, cd, sweep=True):
+    """Open-loop, designed and measured closed-loop multipliers, and (``sweep``) the averaged-LQR
+    gain sweep (where averaging mispredicts: higher gain, smaller R)."""
+    am = cd["averaged_model"]
+    T = task.trim.period
+    mult = {"open_loop": {"floquet": task.trim.multipliers, "floquet_exponents": task.trim.exponents,
+                          "averaged_eigenvalues": am.eigenvalues,
+                          "averaged_predicted_multipliers": np.exp(am.eigenvalues * T)}}
+    for name, (des, mu, resid) in cd["designs"].items():
+        mult[name] = {"predicted": des.predicted_multipliers, "measured": mu,
+                      "predicted_spectral_radius": float(np.max(np.abs(des.predicted_multipliers))),
+                      "measured_spectral_radius": float(np.max(np.abs(mu))), "fixed_point_residual": resid}
+    if not sweep:
+        return mult
+    sweep = [{"R_scale": r["R_scale"], "hold": r["hold"], "predicted_spectral_radius": r["predicted"],
+              "measured_spectral_radius": r["measured"], "predicted": r["predicted_multipliers"],
+              "measured": r["measured_multipliers"]}
+             for r in averaged_gain_sweep(task, model=am, holds=None)]
+    mult["averaged_LQR_gain_sweep"] = sweep
+    return mult
+
+
+def _figures(out, alias, task, mult, res_env):
+    """The multiplier and gain-sweep plots (when ``mult``) and the trajectories."""
+    import matplotlib  # optional, heavy: only for --figures
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    if mult is not None:
+        fig, ax = plt.subplots(1, 2, figsize=(11, 5))
+        th = np.linspace(0, 2 * np.pi, 200)
+        for a in ax:
+            a.plot(np.cos(th), np.sin(th), "k-", lw=0.8)
+            a.set_aspect("equal")
+            a.axhline(0, color="0.85", lw=0.5)
+            a.axvline(0, color="0.85", lw=0.5)
+            a.set_xlabel("Re μ")
+            a.set_ylabel("Im μ")
+        ol = mult["open_loop"]
+        ax[0].plot(ol["floquet"].real, ol["floquet"].imag, "ko", label="Floquet (full model)")
+        ax[0].plot(ol["averaged_predicted_multipliers"].real, ol["averaged_predicted_multipliers"].imag, "rx", ms=9,
+                   label="exp(λ_avg T) (averaged)")
+        ax[0].set_title(f"{alias}: open loop")
+        for name, mk in (("averaged LQR", "s"), ("Floquet LQR", "^")):
+            m = mult[name]
+            ax[1].plot(m["predicted"].real, m["predicted"].imag, mk, mfc="none", ms=9, label=f"{name}: predicted")
+            ax[1].plot(m["measured"].real, m["measured"].imag, mk, ms=5, label=f"{name}: measured")
+        ax[1].set_title(f"{alias}: closed loop")
+        for a in ax:
+            a.legend(fontsize=8, loc="lower left")
+        fig.tight_layout()
+        fig.savefig(out / f"{alias}_multipliers.png", dpi=120)
+        plt.close(fig)
+
+    fig, axs = plt.subplots(task.n_state, 1, figsize=(8, 1.8 * task.n_state), sharex=True)
+    for name, r in res_env.items():
+        tr = r.get("_trajectory")
+        if tr is None:
+            continue
+        t = np.arange(tr.shape[0]) * r["episode_s"] / tr.shape[0]
+        for i, a in enumerate(axs):
+            a.plot(t, tr[:, 0, i], label=name.replace("_", " "))
+    for i, a in enumerate(axs):
+        a.axhline(0, color="k", lw=0.8)
+        a.set_ylabel(f"δ{task.state_names[i]}")
+    axs[0].legend(fontsize=8, ncol=4)
+    axs[0].set_title(f"{alias}: deviation from the trim cycle (one seeded episode)")
+    axs[-1].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(out / f"{alias}_trajectories.png", dpi=120)
+    plt.close(fig)
+
+    if mult is None:
+        return
+    sw = mult.get("averaged_LQR_gain_sweep")
+    if not sw:
+        return
+    fig, a = plt.subplots(figsize=(5, 3.5))
+    for hold in sorted({s["hold"] for s in sw}):
+        ss = [s for s in sw if s["hold"] == hold]
+        rs = [s["R_scale"] for s in ss]
+        ln, = a.semilogx(rs, [s["predicted_spectral_radius"] for s in ss], "o--", label=f"predicted, hold T/{hold}")
+        a.semilogx(rs, [s["measured_spectral_radius"] for s in ss], "s-", color=ln.get_color(),
+                   label=f"measured (full model), hold T/{hold}")
+    a.set_yscale("log")
+    a.axhline(1, color="k", lw=0.8)
+    a.invert_xaxis()
+    a.set_xlabel("R scale (→ higher gain)")
+    a.set_ylabel("closed-loop spectral radius")
+    a.set_title(f"{alias}: averaged LQR")
+    a.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / f"{alias}_gain_sweep.png", dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
