@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 import flapenv
+import flapenv.registry
 from controllers.benchmark.episodes import evaluate_controller
 from controllers.designs.linear import closed_loop_monodromy, floquet_lqr, interval_maps, periodic_dlqr
 from controllers.policies import LinearPolicy, ZeroPolicy
@@ -300,3 +301,203 @@ def test_summary_table_of_a_saved_evaluation():
     assert t[0].startswith("| env | controller | success nominal / gust |")
     assert t[2] == "| hawkmoth | Floquet LQR | 100 / 40 % | 1.72 / 240 | 0.000 / 0.006 |"
     assert t[3] == "| hawkmoth | MPC | 100 / — % | 1.72 / — | 0.000 / — |"
+
+
+# --- the designer's interface, the controller registry and the layers ----------------------------
+@pytest.fixture(scope="module", params=["hawkmoth", "bird"])
+def control_model(request):
+    import gymnasium as gym
+
+    return ControlModel.from_env(gym.make(flapenv.registry.task(request.param).id).unwrapped)
+
+
+def test_interval_maps_are_the_unbatched_central_differences_bit_for_bit(control_model):
+    """The batched cycle maps equal, bit for bit, central differences of single integrations of
+    the full model (one trajectory per perturbed state or input)."""
+    m = control_model
+    maps = m.interval_maps()
+    tr, D = m.trim, m.decisions_per_wingbeat
+    k, h = tr.n_nodes // D, tr.period / tr.n_nodes
+    ex, eu = 1e-6 * np.maximum(m.state_scale, 1e-12), 1e-4 * m.action_scale
+
+    def column(j, dx, du, eps):
+        run = lambda s: m.advance(tr.t[[j * k]], (tr.x[j * k] + s * dx)[None], (m.u_trim + s * du)[None], h, k)[0]
+        return (run(1.0) - run(-1.0)) / (2 * eps)
+
+    for j in range(D):
+        for i in range(m.n_state):
+            e = np.eye(m.n_state)[i] * ex[i]
+            np.testing.assert_array_equal(maps.Phi[j][:, i], column(j, e, np.zeros(m.n_action), ex[i]))
+        for i in range(m.n_action):
+            e = np.eye(m.n_action)[i] * eu[i]
+            np.testing.assert_array_equal(maps.Gamma[j][:, i], column(j, np.zeros(m.n_state), e, eu[i]))
+    assert m.interval_maps() is maps  # cached
+    np.testing.assert_allclose(np.sort(np.abs(np.linalg.eigvals(maps.monodromy))), np.sort(np.abs(tr.multipliers)), atol=1e-5)
+
+
+def test_averaged_model_is_the_flier_average_bit_for_bit(control_model):
+    """Hawkmoth: the variation-of-constants average of its study; bird: the phase average of the
+    vector field over the env's RK4 grid, trimmed and linearised (the computation written out)."""
+    from analysis import linearize
+
+    from flapenv.envs.control import averaged_equilibrium
+
+    m = control_model
+    am = m.averaged_model()
+    if m.flier_name == "hawkmoth":
+        from flapenv.envs.control import _study
+
+        a = _study("hawkmoth").averaged_analysis(m.params, method="exact", gauge="U2=0")
+        ref_A, ref_B, ref_x = a.A, a.B, a.x
+    else:
+        T, t0, u0, N = m.trim.period, m.trim.t[0], m.u_trim, 160
+
+        def fbar(x, u):
+            x = np.asarray(x, float)
+            u = np.broadcast_to(np.asarray(u, float), x.shape[:-1] + (2,))
+            tt = (t0 + T * np.arange(N) / N).reshape((-1,) + (1,) * (x.ndim - 1))
+            X, U = np.broadcast_to(x, (N,) + x.shape), np.broadcast_to(u, (N,) + u.shape)
+            return np.mean(m.flier.f(np.broadcast_to(tt, X.shape[:-1]), X, U), axis=0)
+
+        sol = averaged_equilibrium(fbar, m.trim.x[:-1].mean(axis=0), u0, free_states=[0, 1, 2, 3], free_inputs=[],
+                                   x_scale=[1.0, 1.0, 1.0, 0.1])
+        ref_A, ref_B = linearize(fbar, sol.x, u0, eps=np.array([1e-5, 1e-5, 1e-5, 1e-6, 1e-4, 1e-6]))
+        ref_x = sol.x
+    np.testing.assert_array_equal(am.A, ref_A)
+    np.testing.assert_array_equal(am.B, ref_B)
+    np.testing.assert_array_equal(am.x_bar, ref_x)
+    assert am.success and m.averaged_model() is am
+
+
+def test_control_model_decodes_the_observation(control_model):
+    import gymnasium as gym
+
+    m = control_model
+    env = gym.make(flapenv.registry.task(m.task_alias).id)
+    obs, info = env.reset(seed=3)
+    obs, _, _, _, info = env.step(np.full(m.n_action, 0.25, np.float32))
+    dev, j, a_prev = m.decode(obs)
+    np.testing.assert_allclose(dev, info["deviation"], rtol=1e-6, atol=1e-12 * m.state_scale.max())
+    assert j == 1 and np.all(a_prev == np.float32(0.25))
+    assert set(m.obs_layout) == {"deviation", "phase", "previous_action"}
+    assert m.decision_interval == env.unwrapped.core.dt and m.task_alias in flapenv.registry.TASKS
+    dev2, j2, _ = m.decode(np.stack([obs, obs]))
+    assert dev2.shape == (2, m.n_state) and np.all(j2 == 1)
+
+
+def test_registry_builds_every_classical_controller(control_model):
+    from controllers import registry
+
+    m = control_model
+    assert registry.names("classical") == ("open_loop", "averaged_lqr", "floquet_lqr", "averaged_lqi",
+                                           "floquet_lqi", "mpc")
+    assert set(registry.names("trained")) == {"ppo", "sac", "td3"}
+    obs = np.zeros((3, m.n_state + 2 + m.n_action), np.float32)
+    obs[:, 0], obs[:, m.n_state] = 0.3, 1.0  # a deviation of the first state at phase 0
+    for name in registry.names("classical", task=m):
+        spec = registry.controller(name)
+        assert spec.supports(m.task_alias) and spec.supports(flapenv.registry.task(m.task_alias).id)
+        act, _ = spec.build(m).predict(obs)
+        assert act.shape == (3, m.n_action) and np.all(np.abs(act) <= 1)
+        assert (name == "open_loop") == np.all(act == 0), name
+    with pytest.raises(ValueError, match="unknown controller 'lqg'; one of open_loop"):
+        registry.controller("lqg")
+    with pytest.raises(ValueError, match="trained controller"):
+        registry.build("ppo", m)
+
+
+def _project_imports(path):
+    """``[(module, at module level?)]`` of the project modules a source file imports."""
+    import ast
+
+    tree = ast.parse(path.read_text())
+    pkg = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+    if path.name != "__init__.py":
+        pkg = pkg.rpartition(".")[0]
+    top = {id(n) for n in tree.body}
+    top |= {id(n) for s in tree.body if isinstance(s, (ast.Try, ast.If)) for n in ast.walk(s)}
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            mods = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = pkg.split(".")
+                base = ".".join(parts[:len(parts) - node.level + 1] + ([base] if base else []))
+            mods = [base] + [f"{base}.{a.name}" for a in node.names]
+        else:
+            continue
+        for mod in mods:
+            if mod.split(".")[0] in ("controllers", "flapenv", "analysis") and _source(mod) is not None:
+                out.append((mod, id(node) in top))
+    return out
+
+
+def _source(mod):
+    p = ROOT.joinpath(*mod.split("."))
+    return p / "__init__.py" if (p / "__init__.py").exists() else (p.with_suffix(".py") if p.with_suffix(".py").exists() else None)
+
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+#: the layered modules: designs, policies, registry, benchmark (evaluation), and the env's interface
+LAYERED = sorted([*ROOT.glob("controllers/designs/*.py"), *ROOT.glob("controllers/policies/*.py"),
+                  ROOT / "controllers/registry.py", ROOT / "controllers/benchmark/episodes.py",
+                  ROOT / "controllers/benchmark/evaluate.py", ROOT / "controllers/benchmark/gain_sweep.py",
+                  ROOT / "flapenv/envs/control.py"])
+
+
+def test_controller_layers_have_no_import_circle_and_no_function_level_imports():
+    """The import graph of the controllers package (every import, also inside functions) has no
+    cycle, and the layered modules import project modules at module level only."""
+    import graphlib
+
+    graph = {}
+    for path in [*ROOT.glob("controllers/**/*.py"), ROOT / "flapenv/envs/control.py"]:
+        name = ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+        deps = {m for m, _ in _project_imports(path)}
+        graph[name] = {d.removesuffix(".__init__") for d in deps if d.startswith("controllers") and d != name}
+        if path in LAYERED:
+            late = [m for m, top in _project_imports(path) if not top]
+            assert not late, f"{name} imports {late} inside a function"
+    graphlib.TopologicalSorter(graph).prepare()  # raises CycleError naming the circle
+
+
+def test_layered_modules_import_alone_without_deprecated_paths():
+    """Each layered module imports in a fresh interpreter, with DeprecationWarning an error (no
+    module of the new layout goes through an old path)."""
+    import subprocess
+    import sys
+
+    mods = [".".join(p.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__") for p in LAYERED]
+    code = ("import importlib, sys, warnings\nwarnings.simplefilter('error', DeprecationWarning)\n"
+            "for m in sys.argv[1:]:\n    importlib.import_module(m)\n    print(m)\n")
+    r = subprocess.run([sys.executable, "-c", code, *mods], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-2000:]
+
+
+def test_old_paths_warn_and_still_serve():
+    import controllers.averaged as old_averaged
+    import controllers.evaluate as old_evaluate
+    import controllers.linear as old_linear
+    import controllers.lqi as old_lqi
+    import controllers.mpc as old_mpc
+    from controllers.benchmark import episodes
+    from controllers.designs import linear
+
+    with pytest.warns(DeprecationWarning, match="controllers.designs.linear.interval_maps"):
+        assert old_linear.interval_maps is linear.interval_maps
+    with pytest.warns(DeprecationWarning, match="flapenv.registry.TASKS"):
+        assert old_evaluate.ALIASES["bird_climb"] == flapenv.BIRD_CLIMB_ID
+    with pytest.warns(DeprecationWarning, match="task_weights"):
+        assert old_evaluate.lqr_weights is linear.task_weights
+    with pytest.warns(DeprecationWarning):
+        assert old_evaluate.evaluate_controller is episodes.evaluate_controller
+    with pytest.warns(DeprecationWarning):
+        assert old_lqi.steady_state_deviation is episodes.steady_state_deviation
+    with pytest.warns(DeprecationWarning):
+        old_mpc.PeriodicMPC
+    with pytest.warns(DeprecationWarning):
+        assert old_averaged.alias_of(HawkmothTask()) == "hawkmoth"
+    with pytest.raises(AttributeError):
+        old_linear.averaged_lqr  # the continuous averaged LQR is gone
