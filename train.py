@@ -1,14 +1,15 @@
 #!/usr/bin/env python
-"""Train a stable-baselines3 agent (PPO, SAC or TD3) on a flapenv environment.
+"""Train a stable-baselines3 agent (PPO, SAC or TD3) on a flapenv task.
 
 ``python train.py`` with no arguments is the project's main job: PPO on the hawkmoth hover.
-``python train.py --help`` lists the options; the code and its full documentation are
-:mod:`controllers.training` (importable, e.g. by the Ray sweeps of ``controllers.sweep``).
+``python train.py --help`` lists the options (the vocabulary of :mod:`controllers.cli`); the
+code and its full documentation are :mod:`controllers.agents.training` (importable, e.g. by the
+Ray sweeps of ``controllers.sweep``).
 """
 
 import sys
 
-from controllers.training import main
+from controllers.agents.training import main
 
 if __name__ == "__main__":
     sys.exit(main())

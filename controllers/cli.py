@@ -224,19 +224,21 @@ def parser(prog: str, doc: Optional[str] = None, *, description: Optional[str] =
 
 
 def add_env(ap, *, many: bool = True, default=("hawkmoth",), help: Optional[str] = None):
-    """``--env TASK [TASK ...]`` -> ``args.env``, a list of aliases."""
-    ap.add_argument("--env", nargs="+", type=env_type, default=list(default), action=_Words, most=None if many else 1,
-                    what="tasks", metavar="TASK",
+    """``--env TASK [TASK ...]`` -> ``args.env``, a list of aliases (``default`` None: None when
+    not given, for a default the tool decides later). ``many=False``: at most one."""
+    ap.add_argument("--env", nargs="+", type=env_type, default=None if default is None else list(default),
+                    action=_Words, most=None if many else 1, what="tasks", metavar="TASK",
                     help=(help or "tasks") + f": aliases {', '.join(registry.TASKS)} or full ids"
-                    + f" (default {' '.join(default)})")
+                    + ("" if default is None else f" (default {' '.join(default)})"))
 
 
 def add_seeds(ap, *, many: bool = True, default=(0,), help: Optional[str] = None):
-    """``--seeds SEED [SEED ...]`` (integers, lists, ranges) -> ``args.seeds``, a list of ints."""
-    ap.add_argument("--seeds", nargs="+", type=_seed_words, default=list(default), action=_Words,
-                    most=None if many else 1, what="seeds", metavar="SEEDS",
-                    help=(help or "run seeds") + f": integers in [0, 2**31 - 1], a list and/or ranges such as 0-4 "
-                    f"(default {' '.join(map(str, default))})")
+    """``--seeds SEED [SEED ...]`` (integers, lists, ranges) -> ``args.seeds``, a list of ints
+    (``default`` and ``many`` as :func:`add_env`)."""
+    ap.add_argument("--seeds", nargs="+", type=_seed_words, default=None if default is None else list(default),
+                    action=_Words, most=None if many else 1, what="seeds", metavar="SEEDS",
+                    help=(help or "run seeds") + ": integers in [0, 2**31 - 1], a list and/or ranges such as 0-4"
+                    + ("" if default is None else f" (default {' '.join(map(str, default))})"))
 
 
 def add_episodes(ap, *, default: int = 100, help: Optional[str] = None):

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers import training as train
-from controllers.rl import load_pair, policy_digest, sha256, vecnormalize_path
+from controllers.agents import training as train
+from controllers.agents.storage import load_pair, policy_digest, sha256, vecnormalize_path
 
-TINY = ["--n-envs", "4", "--eval-episodes", "2", "--no-progress"]  # one rollout = 4 x 128 = 512 steps
+TINY = ["--n-envs", "4", "--episodes", "2", "--no-progress"]  # one rollout = 4 x 128 = 512 steps
 # 512-sample rollouts against the config's 1024 batch: SB3 warns, harmlessly, for these tiny runs
 pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
 
@@ -30,7 +30,7 @@ def strict_load(path):
 
 
 def fake_evaluate(success_rate=0.0):
-    """A constant stand-in for controllers.evaluate.evaluate_controller (ties on purpose, and fast)."""
+    """A constant stand-in for evaluate_controller (ties on purpose, and fast)."""
     calls = []
 
     def ev(policy, env_id, n_episodes=100, seed=0, **kw):
@@ -89,7 +89,7 @@ def test_set_overrides_are_typed_recorded_and_kept_by_resume(tmp_path):
     (out / "progress.json").write_text(json.dumps({"algo": "ppo", "env_id": "flapenv/HawkmothHover-v0",
                                                    "overrides": args.overrides}))
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr("controllers.rl.detect_algo", lambda path: "ppo")
+        mp.setattr("controllers.agents.training.detect_algo", lambda path: "ppo")
         resumed = train.parse_args(["--resume", str(out), "--set", "n_epochs=3"])
     assert resumed.overrides == {"learning_rate": 1e-3, "net_arch": [32, 32], "n_epochs": 3}
 
@@ -188,7 +188,7 @@ def test_resume_into_same_directory_keeps_best_history_and_evaluation_schedule(b
     old_policy = strict_load(run / "summary.json")["policy_sha256"]
     best_bytes = (run / "best_model.zip").read_bytes()
     ev = fake_evaluate(success_rate=old["best"]["success_rate"])  # every new evaluation ties with the best
-    monkeypatch.setattr("controllers.evaluate.evaluate_controller", ev)
+    monkeypatch.setattr("controllers.agents.training.evaluate_controller", ev)
     assert train.main(["--resume", str(run), "--timesteps", "1024", "--eval-freq", "256", "--checkpoint-freq", "0"] + TINY) == 0
     summ = strict_load(run / "summary.json")
     # before: best_model.zip replaced on the tie, history dropped, evaluations at 516 (256, 512 due) back to back
@@ -203,7 +203,7 @@ def test_resume_into_same_directory_keeps_best_history_and_evaluation_schedule(b
 
 
 def test_resume_from_checkpoint_continues_the_statistics(base_run, tmp_path, monkeypatch):
-    monkeypatch.setattr("controllers.evaluate.evaluate_controller", fake_evaluate())
+    monkeypatch.setattr("controllers.agents.training.evaluate_controller", fake_evaluate())
     ck = base_run / "checkpoints" / "ppo_256_steps.zip"
     saved = pickle.loads(vecnormalize_path(ck).read_bytes())
     src_model, _, _ = load_pair(ck)
@@ -224,7 +224,7 @@ def tiny_off_policy(algo):
     """The tuned config, shrunk so that a few hundred steps include real gradient updates."""
     from dataclasses import replace
 
-    from controllers.rl import CONFIGS
+    from controllers.agents import CONFIGS
 
     return replace(CONFIGS[algo]["flapenv/HawkmothHover-v0"], n_envs=2, learning_starts=64, buffer_size=2048,
                    batch_size=32, net_arch=(16, 16), gradient_steps=1)
@@ -233,19 +233,19 @@ def tiny_off_policy(algo):
 @pytest.fixture(scope="module")
 def sac_run(tmp_path_factory):
     """A real SAC run of 512 steps (updates from step 64), evaluations and checkpoints at 256, 512."""
-    from controllers.rl import CONFIGS
+    from controllers.agents import CONFIGS
 
     out = tmp_path_factory.mktemp("sac") / "run"
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(CONFIGS["sac"], "flapenv/HawkmothHover-v0", tiny_off_policy("sac"))
         rc = train.main(["--algo", "sac", "--timesteps", "512", "--eval-freq", "256", "--checkpoint-freq", "256",
-                         "--out", str(out), "--eval-episodes", "2", "--no-progress"])
+                         "--out", str(out), "--episodes", "2", "--no-progress"])
     assert rc == 0
     return out
 
 
 def test_sac_run_files_are_paired_with_its_replay_buffer(sac_run):
-    from controllers.rl import detect_algo, replay_buffer_path
+    from controllers.agents import detect_algo, replay_buffer_path
 
     summary = strict_load(sac_run / "summary.json")
     assert summary["algo"] == "sac" and summary["config"]["algo"] == "sac" and summary["complete"]
@@ -267,10 +267,10 @@ def test_sac_run_files_are_paired_with_its_replay_buffer(sac_run):
 
 
 def test_sac_resume_continues_the_replay_buffer_and_refuses_a_foreign_one(sac_run, tmp_path, monkeypatch):
-    from controllers.rl import CONFIGS
+    from controllers.agents import CONFIGS
 
     monkeypatch.setitem(CONFIGS["sac"], "flapenv/HawkmothHover-v0", tiny_off_policy("sac"))
-    monkeypatch.setattr("controllers.evaluate.evaluate_controller", fake_evaluate())
+    monkeypatch.setattr("controllers.agents.training.evaluate_controller", fake_evaluate())
     run = copy_run(sac_run, tmp_path / "sac")
     assert train.main(["--resume", str(run), "--timesteps", "768", "--eval-freq", "0", "--checkpoint-freq", "0",
                        "--no-progress"]) == 0
@@ -292,22 +292,22 @@ def test_sac_resume_continues_the_replay_buffer_and_refuses_a_foreign_one(sac_ru
 
 @pytest.mark.parametrize("algo", ["td3"])
 def test_td3_trains_saves_and_evaluates(algo, tmp_path, monkeypatch):
-    from controllers.rl import CONFIGS, SB3Policy
+    from controllers.agents import CONFIGS, SB3Policy
 
     monkeypatch.setitem(CONFIGS[algo], "flapenv/HawkmothHover-v0", tiny_off_policy(algo))
     out = tmp_path / algo
     assert train.main(["--algo", algo, "--timesteps", "256", "--eval-freq", "0", "--checkpoint-freq", "0",
-                       "--out", str(out), "--eval-episodes", "2", "--no-progress"]) == 0
+                       "--out", str(out), "--episodes", "2", "--no-progress"]) == 0
     pol = SB3Policy.from_run(out, env_id="flapenv/HawkmothHover-v0")
     assert pol.name == "TD3" and strict_load(out / "summary.json")["final"]["episodes"] == 2
 
 
 def test_default_run_directories_never_collide_and_latest_follows(tmp_path, monkeypatch):
     from controllers.evaluate import default_agents
-    from controllers.rl import RUN_NAME_RE, read_pointer, resolve_model_path
+    from controllers.agents import RUN_NAME_RE, read_pointer, resolve_model_path
 
     monkeypatch.chdir(tmp_path)  # runs/ is relative to the working directory
-    monkeypatch.setattr("controllers.evaluate.evaluate_controller", fake_evaluate())
+    monkeypatch.setattr("controllers.agents.training.evaluate_controller", fake_evaluate())
     base = ["--timesteps", "512", "--eval-freq", "0", "--checkpoint-freq", "0"] + TINY
     assert train.main(base) == 0 and train.main(base) == 0  # same env, algo, seed, (likely) same second
     runs = sorted(p for p in (tmp_path / "runs").iterdir() if p.name != "hawkmoth__ppo")
@@ -328,7 +328,7 @@ def test_default_run_directories_never_collide_and_latest_follows(tmp_path, monk
 
 
 def test_latest_pointer_falls_back_to_a_text_file(tmp_path, monkeypatch):
-    from controllers.rl import point_latest, read_pointer, resolve_model_path
+    from controllers.agents import point_latest, read_pointer, resolve_model_path
 
     run = tmp_path / "runs" / "hawkmoth__sac__s3__20250101-000000"
     run.mkdir(parents=True)
@@ -351,7 +351,7 @@ def test_progress_lines_and_tensorboard_metrics(tmp_path, capsys):
     tb = tmp_path / "tb"
     out = tmp_path / "run"
     assert train.main(["--timesteps", "1024", "--eval-freq", "512", "--checkpoint-freq", "0", "--out", str(out),
-                       "--n-envs", "4", "--eval-episodes", "2", "--progress-every", "0.001",
+                       "--n-envs", "4", "--episodes", "2", "--progress-every", "0.001",
                        "--tensorboard", str(tb)]) == 0
     text = capsys.readouterr().out  # captured: stdout is not a terminal, so progress comes as lines
     lines = re.findall(r"^\[([\d,]+)/1,024 steps \d+%\] [\d,]+ steps/s, elapsed \d+:\d\d:\d\d, (.*)$", text, re.M)

@@ -1,7 +1,7 @@
 """Fault injection for train.py (issue 10): real subprocesses, SIGINT mid-run and during the final
 evaluation, a second run on a directory a live run holds, and resuming the interrupted run.
 Nothing may be lost or mixed: checked by the SHA-256 of the saved files and of the policy
-parameters (``controllers.rl.policy_digest``).
+parameters (``controllers.agents.storage.policy_digest``).
 """
 
 import json
@@ -15,10 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from controllers.rl import load_pair, policy_digest, sha256, vecnormalize_path
+from controllers.agents.storage import load_pair, policy_digest, sha256, vecnormalize_path
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = ["--n-envs", "4", "--eval-episodes", "2", "--no-progress"]  # one rollout = 512 steps
+TINY = ["--n-envs", "4", "--episodes", "2", "--no-progress"]  # one rollout = 512 steps
 
 
 def _reject(s):
@@ -78,9 +78,9 @@ def check_run_dir(run):
 def interrupted_run(tmp_path_factory):
     """A long run, a second run on its directory while it lives, then SIGINT mid-run."""
     out = tmp_path_factory.mktemp("faults") / "hawkmoth"
-    a = Run("--timesteps", 10**7, "--eval-freq", 0, "--checkpoint-freq", 512, "--out", out, "--seed", 3, *TINY)
+    a = Run("--timesteps", 10**7, "--eval-freq", 0, "--checkpoint-freq", 512, "--out", out, "--seeds", 3, *TINY)
     a.wait_for("training flapenv/HawkmothHover-v0")
-    b = Run("--timesteps", 512, "--eval-freq", 0, "--checkpoint-freq", 0, "--out", out, "--seed", 4, *TINY)
+    b = Run("--timesteps", 512, "--eval-freq", 0, "--checkpoint-freq", 0, "--out", out, "--seeds", 4, *TINY)
     rc_b = b.finish()
     a.wait_for("[512] checkpoint")  # the first rollout is done: the update to come must not be lost
     a.proc.send_signal(signal.SIGINT)
@@ -119,7 +119,7 @@ def test_sigint_in_final_evaluation_of_resumed_run_leaves_a_consistent_directory
     start = before["timesteps"]
     # 1000 evaluation episodes (seconds, not the milliseconds of 2): the signal surely lands inside
     r = Run("--resume", out, "--timesteps", start + 1, "--eval-freq", 0, "--checkpoint-freq", 0, *TINY,
-            "--eval-episodes", 1000)
+            "--episodes", 1000)
     r.wait_for("final evaluation over")
     r.proc.send_signal(signal.SIGINT)
     assert r.finish() == 130 and "Traceback" not in r.err, r.err
@@ -139,7 +139,7 @@ def test_sigint_mid_sac_run_saves_its_replay_buffer_and_resume_continues_it(tmp_
     the resumed run appends to it (tiny budget: still in the random-action warm-up)."""
     out = tmp_path / "sac"
     a = Run("--algo", "sac", "--timesteps", 10**6, "--eval-freq", 0, "--checkpoint-freq", 256, "--out", out,
-            "--n-envs", 2, "--eval-episodes", 2, "--no-progress")
+            "--n-envs", 2, "--episodes", 2, "--no-progress")
     a.wait_for("[256] checkpoint")
     a.proc.send_signal(signal.SIGINT)
     assert a.finish() == 130 and "Traceback" not in a.err, a.err
@@ -149,7 +149,7 @@ def test_sigint_mid_sac_run_saves_its_replay_buffer_and_resume_continues_it(tmp_
     assert rb.model_sha256 == sha256((out / "model.zip").read_bytes()) == summ["files"]["model.zip"]
     n = summ["timesteps"]
     assert rb.pos * 2 == n - 2  # every transition but the last step's (training stopped before storing it)
-    r = Run("--resume", out, "--timesteps", n + 64, "--eval-freq", 0, "--checkpoint-freq", 0, "--eval-episodes", 2,
+    r = Run("--resume", out, "--timesteps", n + 64, "--eval-freq", 0, "--checkpoint-freq", 0, "--episodes", 2,
             "--no-progress")
     assert r.finish() == 0, r.err
     summ2, _ = check_run_dir(out)
