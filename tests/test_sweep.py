@@ -1,4 +1,4 @@
-"""controllers.sweep: the Ray Tune grid (one result per trial, train.py's run layout, paired
+"""controllers.benchmark.sweep (python -m controllers.sweep): the Ray Tune grid (one result per trial, train.py's run layout, paired
 evaluation episodes), fault retries from Tune checkpoints, resume of an interrupted sweep, and the
 IQM / stratified-bootstrap aggregation (issue 13)."""
 
@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers import sweep
-from controllers.sweep import SweepSpec, iqm, parse_seeds, stratified_bootstrap_ci
+from controllers.benchmark import sweep
+from controllers.benchmark.sweep import SweepSpec, iqm, parse_seeds, stratified_bootstrap_ci
 
 ROOT = Path(__file__).resolve().parents[1]
 # PPO on 4 envs: 1024-step evaluation (and checkpoint) intervals, 2048 steps in all
-TINY = ["--timesteps", "2048", "--eval-freq", "1024", "--eval-episodes", "8", "--periodic-episodes", "4",
+TINY = ["--timesteps", "2048", "--eval-freq", "1024", "--episodes", "8", "--periodic-episodes", "4",
         "--set", "ppo.n_envs=4", "--set", "ppo.batch_size=256", "--reps", "2000"]
 GRID = ["--env", "hawkmoth", "--method", "ppo", "averaged_lqr", "--seeds", "0", "1"]
 
@@ -170,7 +170,7 @@ def test_failed_trials_are_retried_from_their_checkpoint(grid):
 
 def test_trial_metrics_are_the_evaluator_s_on_paired_episodes(grid):
     from controllers.evaluate import evaluate_controller
-    from controllers.rl import SB3Policy
+    from controllers.agents import SB3Policy
 
     out, _ = grid
     data = json.loads((out / "trials.json").read_text())
@@ -288,7 +288,7 @@ def test_address_joins_a_running_cluster(tmp_path):
             time.sleep(0.5)
         out = tmp_path / "cluster"
         run = subprocess.run([sys.executable, "-m", "controllers.sweep", "--address", f"127.0.0.1:{port}",
-                              "--env", "hawkmoth", "--method", "open_loop", "--seeds", "0", "--eval-episodes", "4",
+                              "--env", "hawkmoth", "--method", "open_loop", "--seeds", "0", "--episodes", "4",
                               "--out", str(out), "--reps", "200"],
                              cwd=ROOT, capture_output=True, text=True, env=env, timeout=180)
         assert run.returncode == 0, run.stdout + run.stderr
