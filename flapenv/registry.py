@@ -1,24 +1,32 @@
-"""Declarations of the fliers and the registered tasks, keyed by alias (minimal stand-in with
-the agreed API; the full declarations replace it)."""
+"""The declarations of the fliers and the registered tasks, keyed by alias (minimal version:
+the names every tool reads; the full declarations replace it).
+
+``TASKS`` maps each alias to its :class:`TaskSpec` in registration order, ``FLIERS`` each flier
+name to its :class:`FlierSpec`; :func:`task` accepts an alias or a full id.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from types import MappingProxyType
 
-__all__ = ["FlierSpec", "TaskSpec", "FLIERS", "TASKS", "ENV_IDS", "task", "alias_of"]
+__all__ = ["FlierSpec", "TaskSpec", "FLIERS", "TASKS", "ENV_IDS", "SCENARIOS", "task", "alias_of"]
+
+#: the evaluator's scenarios, in order
+SCENARIOS = ("nominal", "gust", "randomized", "large_perturbation")
 
 
 @dataclass(frozen=True)
 class FlierSpec:
-    """One flier."""
+    """One flier: its name and the decisions per wingbeat its tasks default to."""
 
     name: str
+    decisions_per_wingbeat: int
 
 
 @dataclass(frozen=True)
 class TaskSpec:
-    """One registered id."""
+    """One registered task."""
 
     alias: str
     id: str
@@ -26,36 +34,36 @@ class TaskSpec:
     max_episode_steps: int
     reward_threshold: float
     decisions_per_wingbeat: int
-    scenarios: tuple = ("nominal", "gust", "randomized", "large_perturbation")
+    scenarios: tuple = SCENARIOS
 
 
-_ALL = ("nominal", "gust", "randomized", "large_perturbation")
-_NO_GUST = ("nominal", "randomized", "large_perturbation")
+FLIERS = MappingProxyType({"hawkmoth": FlierSpec("hawkmoth", 4), "bird": FlierSpec("bird", 2)})
 
-FLIERS = MappingProxyType({n: FlierSpec(n) for n in ("hawkmoth", "bird")})
-TASKS = MappingProxyType({t.alias: t for t in (
-    TaskSpec("hawkmoth", "flapenv/HawkmothHover-v0", "hawkmoth", 160, 150.0, 4, _ALL),
-    TaskSpec("bird", "flapenv/BirdFlight-v0", "bird", 80, 75.0, 2, _ALL),
-    TaskSpec("hawkmoth_altitude", "flapenv/HawkmothAltitude-v0", "hawkmoth", 160, 135.0, 4, _ALL),
+_NO_GUST = tuple(s for s in SCENARIOS if s != "gust")  # a gust schedule is the task's own disturbance
+TASKS = MappingProxyType({s.alias: s for s in (
+    TaskSpec("hawkmoth", "flapenv/HawkmothHover-v0", "hawkmoth", 160, 150.0, 4),
+    TaskSpec("bird", "flapenv/BirdFlight-v0", "bird", 80, 75.0, 2),
+    TaskSpec("hawkmoth_altitude", "flapenv/HawkmothAltitude-v0", "hawkmoth", 160, 135.0, 4),
     TaskSpec("hawkmoth_gusts", "flapenv/HawkmothGusts-v0", "hawkmoth", 160, 145.0, 4, _NO_GUST),
-    TaskSpec("bird_climb", "flapenv/BirdClimb-v0", "bird", 80, 73.0, 2, _ALL),
+    TaskSpec("bird_climb", "flapenv/BirdClimb-v0", "bird", 80, 73.0, 2),
     TaskSpec("bird_gusts", "flapenv/BirdGusts-v0", "bird", 80, 64.0, 2, _NO_GUST),
 )})
-ENV_IDS = tuple(t.id for t in TASKS.values())
-_BY_ID = {t.id: t for t in TASKS.values()}
+
+ENV_IDS = tuple(s.id for s in TASKS.values())
+_BY_ID = {s.id: s for s in TASKS.values()}
 
 
 def task(name: str) -> TaskSpec:
-    """The task of an alias or a full id."""
-    if name in TASKS:
-        return TASKS[name]
-    if name in _BY_ID:
-        return _BY_ID[name]
-    raise ValueError(f"unknown task {name!r}; one of {list(TASKS)} (or their ids)")
+    """The :class:`TaskSpec` of an alias or a full id."""
+    spec = TASKS.get(name) or _BY_ID.get(name)
+    if spec is None:
+        raise ValueError(f"unknown task {name!r}; allowed: {', '.join(TASKS)} (or their full ids)")
+    return spec
 
 
 def alias_of(env_id: str) -> str:
     """The alias of a full id."""
-    if env_id not in _BY_ID:
-        raise ValueError(f"unknown env id {env_id!r}; one of {list(ENV_IDS)}")
-    return _BY_ID[env_id].alias
+    spec = _BY_ID.get(env_id)
+    if spec is None:
+        raise ValueError(f"unknown env id {env_id!r}; registered: {', '.join(ENV_IDS)}")
+    return spec.alias
