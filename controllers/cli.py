@@ -50,7 +50,7 @@ from flapenv import checks, jsonio
 __all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_USAGE", "EXIT_LOCKED", "EXIT_INTERRUPTED", "SEED_MAX",
            "EPISODE_SEED_STRIDE", "UsageError", "parser", "add_env", "add_seeds", "add_episodes",
            "add_episode_seed", "add_out", "add_json", "add_no_progress", "add_timesteps", "add_set",
-           "add_deprecated", "integer_type", "number_type", "env_type", "parse_seeds", "parse_sets",
+           "add_deprecated", "integer_type", "number_type", "env_type", "seeds_type", "parse_seeds", "parse_sets",
            "episode_seed", "write_json", "run"]
 
 EXIT_OK = 0
@@ -154,7 +154,8 @@ def parse_seeds(items: Iterable) -> tuple:
     return tuple(out)
 
 
-def _seed_words(text: str) -> tuple:
+def seeds_type(text: str) -> tuple:
+    """argparse ``type``: one word of ``--seeds`` -> its seeds (:func:`parse_seeds`)."""
     try:
         return parse_seeds([text])
     except ValueError as exc:
@@ -235,7 +236,7 @@ def add_env(ap, *, many: bool = True, default=("hawkmoth",), help: Optional[str]
 def add_seeds(ap, *, many: bool = True, default=(0,), help: Optional[str] = None):
     """``--seeds SEED [SEED ...]`` (integers, lists, ranges) -> ``args.seeds``, a list of ints
     (``default`` and ``many`` as :func:`add_env`)."""
-    ap.add_argument("--seeds", nargs="+", type=_seed_words, default=None if default is None else list(default),
+    ap.add_argument("--seeds", nargs="+", type=seeds_type, default=None if default is None else list(default),
                     action=_Words, most=None if many else 1, what="seeds", metavar="SEEDS",
                     help=(help or "run seeds") + ": integers in [0, 2**31 - 1], a list and/or ranges such as 0-4"
                     + ("" if default is None else f" (default {' '.join(map(str, default))})"))

@@ -81,7 +81,7 @@ import flapenv.registry as registry
 from flapenv.jsonio import dumps as _dumps
 
 from controllers import cli
-from controllers.evaluate import evaluate_controller
+from controllers.benchmark.episodes import evaluate_controller
 
 from .builders import make_model, make_training_env
 from .configs import ALGOS, config_dict, config_for, with_overrides

@@ -84,18 +84,22 @@ import numpy as np
 import flapenv.registry as registry
 from flapenv import checks, jsonio
 
+from flapenv.envs.control import ControlModel
+
 from controllers import cli
+from controllers import registry as controllers_registry
 from controllers.agents import training
-from controllers.agents.configs import CONFIGS, config_for, with_overrides
+from controllers.agents.configs import ALGOS, config_for, with_overrides
 from controllers.agents.policy import SB3Policy
 from controllers.agents.storage import vecnormalize_path
-from controllers.evaluate import SCENARIOS, classical_designs, evaluate_controller
+from controllers.benchmark.episodes import evaluate_controller
+from controllers.benchmark.evaluate import SCENARIOS
 
 __all__ = ["SweepSpec", "RL_METHODS", "CLASSICAL_METHODS", "SEARCH_SPACES", "run_sweep", "run_trial",
            "iqm", "stratified_bootstrap_ci", "aggregate", "main"]
 
-RL_METHODS = ("ppo", "sac", "td3")
-CLASSICAL_METHODS = ("open_loop", "averaged_lqr", "floquet_lqr", "averaged_lqi", "floquet_lqi", "mpc")
+RL_METHODS = ALGOS  # trained by train.py
+CLASSICAL_METHODS = controllers_registry.names("classical")  # designed (controllers.registry)
 #: the per-scenario metrics reported to Tune and aggregated (controllers.evaluate.evaluate_controller)
 METRICS = ("success_rate", "mean_cost", "mean_time_in_envelope_s", "mean_effort", "violation_rate")
 #: the seeded episodes of seed s: eval_seed + EPISODE_SEED_STRIDE · s (paired across methods)
@@ -185,6 +189,11 @@ class SweepSpec:
         if not isinstance(self.overrides, dict):
             raise TypeError(f"overrides must be a dict {{algo: {{setting: value}}}}, got {self.overrides!r}")
         self._check_overrides()
+        for m in self.methods:
+            if m in CLASSICAL_METHODS:
+                bad = [_alias(e) for e in self.envs if not controllers_registry.controller(m).supports(e)]
+                if bad:
+                    raise ValueError(f"methods: {m} does not support {', '.join(bad)}")
 
     def _check_overrides(self):
         for algo, sets in self.overrides.items():
@@ -255,32 +264,16 @@ _DESIGNS = {}  # (env_id, method) -> policy: a reused Ray actor designs each con
 
 
 def build_controller(method, env_id):
-    """The policy of a classical controller on ``env_id`` (as ``controllers.evaluate`` builds it)."""
+    """The policy of a classical controller on ``env_id`` (:func:`controllers.registry.build`,
+    as the evaluator builds it); cached per process."""
     import gymnasium as gym
 
-    from controllers.policies import LinearPolicy, LQIPolicy, MPCPolicy, ZeroPolicy
-
-    if (env_id, method) in _DESIGNS:
-        return _DESIGNS[env_id, method]
-    env = gym.make(env_id).unwrapped
-    task, D = env.task, env.core.cfg.decisions_per_wingbeat
-    env.close()
-    if method == "open_loop":
-        pol = ZeroPolicy(task.n_action)
-    else:
-        cd = classical_designs(_alias(env_id), task, D, multipliers=False)
-        if method in ("averaged_lqr", "floquet_lqr"):
-            name = {"averaged_lqr": "averaged LQR", "floquet_lqr": "Floquet LQR"}[method]
-            pol = LinearPolicy.from_design(cd["designs"][name][0], task)
-        elif method in ("averaged_lqi", "floquet_lqi"):
-            from controllers.lqi import lqi_design
-
-            des = lqi_design(task, method.split("_")[0], maps=cd["maps"], model=cd["averaged_model"])
-            pol = LQIPolicy.from_design(des, task)
-        else:
-            pol = MPCPolicy.from_task(task, maps=cd["maps"])
-    _DESIGNS[env_id, method] = pol
-    return pol
+    if (env_id, method) not in _DESIGNS:
+        env = gym.make(env_id)
+        model = ControlModel.from_env(env.unwrapped)
+        env.close()
+        _DESIGNS[env_id, method] = controllers_registry.build(method, model)
+    return _DESIGNS[env_id, method]
 
 
 def _log_attempt(config, **extra):

@@ -30,7 +30,7 @@ from flapenv.envs.control import ControlModel
 
 from controllers import cli
 from controllers import registry as controllers_registry
-from controllers.evaluate import load_agent
+from controllers.benchmark.evaluate import load_agent
 
 __all__ = ["rollout_frames", "side_by_side", "make_video", "main"]
 
