@@ -1,6 +1,6 @@
 """controllers.benchmark.sweep (python -m controllers.sweep): the Ray Tune grid (one result per trial, train.py's run layout, paired
 evaluation episodes), fault retries from Tune checkpoints, resume of an interrupted sweep, and the
-IQM / stratified-bootstrap aggregation (issue 13)."""
+IQM / stratified-bootstrap aggregation."""
 
 import json
 import os
@@ -191,7 +191,7 @@ def test_aggregated_outputs_with_intervals(grid):
             lo, hi = r[m]["ci95"]
             assert lo <= r[m]["iqm"] <= hi and min(r[m]["per_seed"]) <= lo and hi <= max(r[m]["per_seed"])
     lqr = next(r for r in rows if r["method"] == "averaged_lqr")
-    assert lqr["success_rate"]["iqm"] == 1.0  # the averaged LQR holds the nominal hover (issue 12)
+    assert lqr["success_rate"]["iqm"] == 1.0  # the averaged LQR holds the nominal hover
     md = (out / "aggregate.md").read_text()
     assert md.count("\n") == 4 and "IQM [95 % CI]" in md
     assert (out / "final.png").stat().st_size > 10_000 and (out / "curves.png").stat().st_size > 10_000

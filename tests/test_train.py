@@ -1,5 +1,5 @@
 """train.py in-process: argument validation, the run directory (lock, refusal, file pairs),
-strict JSON, and --resume from every kind of saved file (issue 10, points 1, 3, 4, 5).
+strict JSON, and --resume from every kind of saved file.
 
 The subprocess fault injection (SIGINT, concurrent runs) is in test_train_faults.py.
 """
@@ -56,7 +56,7 @@ def copy_run(src, dst):
     return dst
 
 
-# --- point 4: argparse errors --------------------------------------------------------------------
+# --- argparse errors ------------------------------------------------------------------------------
 @pytest.mark.parametrize("argv, match", [
     (["--eval-freq", "-1"], "--eval-freq"),          # before: evaluated after every vector step
     (["--checkpoint-freq", "-1"], "--checkpoint-freq"),  # before: a checkpoint every step
@@ -111,7 +111,7 @@ def test_pairing_rule(tmp_path, stem, pkl):
         vecnormalize_path(tmp_path / "policy.zip")
 
 
-# --- points 1 and 5: the files of a run belong together; strict JSON ----------------------------
+# --- the files of a run belong together; strict JSON -----------------------------------------
 def test_run_files_are_paired_and_json_is_strict(base_run):
     summary = strict_load(base_run / "summary.json")  # before: a bare NaN (every episode terminated)
     progress = strict_load(base_run / "progress.json")
@@ -155,7 +155,7 @@ def test_locked_directory_is_refused(tmp_path, capsys):
         os.close(fd)
 
 
-# --- point 3: --resume finds the statistics of the file it resumes -----------------------------
+# --- --resume finds the statistics of the file it resumes -----------------------------
 @pytest.mark.parametrize("kind", ["run directory", "model.zip", "best_model.zip", "checkpoint"])
 def test_resume_resolves_the_paired_statistics(base_run, kind):
     path = {"run directory": base_run, "model.zip": base_run / "model.zip", "best_model.zip": base_run / "best_model.zip",
@@ -219,7 +219,7 @@ def test_resume_from_checkpoint_continues_the_statistics(base_run, tmp_path, mon
     assert summ["timesteps"] == 768 and (base_run / "checkpoints" / "ppo_256_steps.zip").exists()
 
 
-# --- issue 11: SAC/TD3, run directories that never collide, progress, TensorBoard ----------------
+# --- SAC/TD3, run directories that never collide, progress, TensorBoard ----------------
 def tiny_off_policy(algo):
     """The tuned config, shrunk so that a few hundred steps include real gradient updates."""
     from dataclasses import replace

@@ -1,4 +1,4 @@
-"""Fault injection for train.py (issue 10): real subprocesses, SIGINT mid-run and during the final
+"""Fault injection for train.py: real subprocesses, SIGINT mid-run and during the final
 evaluation, a second run on a directory a live run holds, and resuming the interrupted run.
 Nothing may be lost or mixed: checked by the SHA-256 of the saved files and of the policy
 parameters (``controllers.agents.storage.policy_digest``).

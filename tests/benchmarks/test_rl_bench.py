@@ -1,5 +1,5 @@
 """RL benchmark: PPO, SAC and TD3 side by side on both envs with the tuned configurations of
-``controllers.rl.CONFIGS`` (``python -m pytest -m bench -s tests/benchmarks/test_rl_bench.py``),
+``controllers.agents.CONFIGS`` (``python -m pytest -m bench -s tests/benchmarks/test_rl_bench.py``),
 and the throughput of the common stable-baselines3 paths.
 
 Training: ``train.py --algo <algo> --env <env>`` as the user runs it (in-process, its own run
@@ -90,14 +90,14 @@ CASES = [(a, e) for e in _pick("RL_BENCH_ENVS", ENVS) for a in _pick("RL_BENCH_A
 def test_train_and_evaluate(algo, alias, tmp_path):
     import json
 
-    from controllers import training as train
-    from controllers.rl import CONFIGS
+    from controllers.agents import training as train
+    from controllers.agents import CONFIGS
 
     cfg = CONFIGS[algo][ENVS[alias]]
     steps = int(os.environ.get(f"RL_BENCH_TIMESTEPS_{algo.upper()}_{alias.upper()}", cfg.total_timesteps))
     out = tmp_path / f"{alias}__{algo}"
     t0 = time.perf_counter()
-    rc = train.main(["--algo", algo, "--env", alias, "--timesteps", str(steps), "--out", str(out), "--seed", "0",
+    rc = train.main(["--algo", algo, "--env", alias, "--timesteps", str(steps), "--out", str(out), "--seeds", "0",
                      "--no-progress"])
     wall = time.perf_counter() - t0
     assert rc == 0

@@ -1,9 +1,9 @@
-"""Benchmark (issue 13): a 5-seed PPO sweep on the hawkmoth on Ray vs the same five trainings
+"""Benchmark: a 5-seed PPO sweep on the hawkmoth on Ray vs the same five trainings
 and evaluations one after another, in one run on this machine.
 
     python -m pytest -m bench -s tests/benchmarks/test_sweep_bench.py
 
-Equal work: each of the five is ``controllers.training.main`` with the sweep's own arguments
+Equal work: each of the five is ``controllers.agents.training.main`` with the sweep's own arguments
 (the tuned PPO configuration, periodic evaluation and checkpoint every 100k steps) followed by
 the sweep's final evaluation (100 seeded episodes, nominal), run in this process one after
 another (imports paid once: the strictest baseline). The sweep's wall time includes starting
@@ -39,17 +39,18 @@ def _makespan(durations, cores):
 def test_five_seed_ppo_sweep_vs_sequential(tmp_path):
     ray = pytest.importorskip("ray")
     import flapenv
-    from controllers import sweep, training
-    from controllers.evaluate import evaluate_controller
-    from controllers.rl import SB3Policy, config_for
+    from controllers.agents import training
+    from controllers.benchmark import sweep
+    from controllers.benchmark.episodes import evaluate_controller
+    from controllers.agents import SB3Policy, config_for
 
     cfg = config_for("ppo", flapenv.HAWKMOTH_ID)
     each = []
     for s in SEEDS:
         t0 = time.perf_counter()
         out = tmp_path / "sequential" / f"s{s}"
-        argv = ["--algo", "ppo", "--env", flapenv.HAWKMOTH_ID, "--seed", str(s), "--out", str(out), "--no-progress",
-                "--eval-episodes", "50", "--threads", "1", "--checkpoint-freq", str(cfg.eval_freq)]
+        argv = ["--algo", "ppo", "--env", flapenv.HAWKMOTH_ID, "--seeds", str(s), "--out", str(out), "--no-progress",
+                "--episodes", "50", "--threads", "1", "--checkpoint-freq", str(cfg.eval_freq)]
         assert training.main(argv, handle_signals=False) == 0
         evaluate_controller(SB3Policy.from_run(out), flapenv.HAWKMOTH_ID, 100,
                             seed=20_000 + sweep.EPISODE_SEED_STRIDE * s)
