@@ -10,6 +10,7 @@ import sys
 from flapenv.envs.control import ControlModel as _ControlModel
 from flapenv.registry import TASKS as _TASKS
 
+from . import cli as _cli
 from ._deprecated import forward, names_of
 from .benchmark import evaluate as _new
 from .benchmark.evaluate import main
@@ -32,4 +33,4 @@ __all__ = ["main"]
 __getattr__ = forward(__name__, _NAMES)
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(_cli.run(main, prog="python -m controllers.evaluate"))

@@ -35,7 +35,7 @@ from .designs.linear import floquet_lqr, task_weights
 from .designs.lqi import lqi_design
 from .designs.mpc import PeriodicMPC
 from .policies import LinearPolicy, LQIPolicy, MPCPolicy, ZeroPolicy
-from .rl import SB3Policy
+from .agents.policy import SB3Policy
 
 __all__ = ["ControllerSpec", "CONTROLLERS", "KINDS", "controller", "names", "register", "build"]
 

@@ -99,7 +99,7 @@ def test_floquet_lqr_stabilises_both_models(designs):
 
 
 def test_ppo_smoke_train_save_reload_evaluate(tmp_path):
-    from controllers.rl import PPOConfig, SB3Policy, make_model, make_training_env
+    from controllers.agents import PPOConfig, SB3Policy, make_model, make_training_env
 
     cfg = PPOConfig(n_envs=8, n_steps=32, batch_size=64, n_epochs=1, total_timesteps=512)
     env = make_training_env(flapenv.HAWKMOTH_ID, cfg.n_envs, seed=0)
@@ -119,7 +119,7 @@ def test_ppo_smoke_train_save_reload_evaluate(tmp_path):
 
 # --- the evaluator refuses a run it cannot evaluate faithfully --------------------------------
 def _saved_untrained(env_id, run_dir, algo="ppo", seed=0):
-    from controllers.rl import PPOConfig, SACConfig, make_model, make_training_env, save_pair
+    from controllers.agents import PPOConfig, SACConfig, make_model, make_training_env, save_pair
 
     env = make_training_env(env_id, 2, seed=seed, norm_reward=algo == "ppo")
     cfg = PPOConfig(n_envs=2, n_steps=8, batch_size=16, n_epochs=1) if algo == "ppo" else \
@@ -133,7 +133,7 @@ def _saved_untrained(env_id, run_dir, algo="ppo", seed=0):
 
 @pytest.fixture(scope="module")
 def saved_runs(tmp_path_factory):
-    from controllers.rl import point_latest
+    from controllers.agents import point_latest
 
     root = tmp_path_factory.mktemp("runs")
     _saved_untrained(flapenv.HAWKMOTH_ID, root / "hawkmoth__ppo__s0__20250101-000000")
@@ -163,7 +163,7 @@ def test_evaluate_refuses_run_without_vecnormalize(saved_runs, tmp_path):
     d = tmp_path / "hawkmoth__ppo__s0__20250101-000000"
     d.mkdir()
     shutil.copy(saved_runs / "hawkmoth__ppo__s0__20250101-000000" / "model.zip", d / "model.zip")
-    from controllers.rl import point_latest
+    from controllers.agents import point_latest
 
     point_latest(tmp_path / "hawkmoth__ppo" / "latest", d)
     # before: loaded without statistics and scored on raw observations
@@ -177,7 +177,7 @@ def test_evaluate_refuses_run_without_vecnormalize(saved_runs, tmp_path):
 
 def test_evaluate_refuses_model_of_another_env(saved_runs):
     from controllers.benchmark.evaluate import default_agents
-    from controllers.rl import SB3Policy
+    from controllers.agents import SB3Policy
 
     # before: a numpy broadcast error deep inside the episode loop
     with pytest.raises(ValueError, match=r"observation shape \(8,\).*HawkmothHover.*\(10,\)"):
@@ -190,7 +190,7 @@ def test_evaluate_refuses_model_of_another_env(saved_runs):
 
 def test_agent_of_any_sb3_algorithm_from_a_bare_zip(saved_runs):
     from controllers.benchmark.evaluate import load_agent
-    from controllers.rl import detect_algo
+    from controllers.agents import detect_algo
 
     zp = saved_runs / "sac_zip_only" / "model.zip"
     assert detect_algo(zp) == "sac"

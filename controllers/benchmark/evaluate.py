@@ -8,7 +8,7 @@ regulation, each design made around the task's target cycle; the controllers are
 success rate, mean time in the envelope, mean cost, control effort, robustness to gusts and
 parameter randomisation, each with a 95 % confidence interval — and the closed-loop Floquet
 multipliers each classical design predicts versus those measured on the full periodic model. It
-writes a Markdown table, ``--json`` and plots.
+writes a Markdown table, ``--json`` and plots (``--out``).
 
 Examples::
 
@@ -16,6 +16,7 @@ Examples::
     python -m controllers.evaluate --env hawkmoth --controllers agents --no-multipliers \\
         --agent runs/hawkmoth__sac/latest --agent runs/hawkmoth__td3__s0__20250101-120000
     python -m controllers.evaluate --agent 'runs/hawkmoth__sac__s*' --controllers agents   # seeds pooled
+    python -m controllers.evaluate --env bird_climb --seeds 0-2 --episodes 50 --json - # 3 episode sets
     python -m controllers.evaluate --agent mypkg.policies:make_policy       # factory(env_id) -> predict()
 
 Scenarios (:data:`SCENARIOS`): nominal, one 1 − cos gust, ±10 % parameters, and a large start (4
@@ -33,12 +34,13 @@ runs' own means (each run evaluated on the same seeded episodes).
 
 from __future__ import annotations
 
-import argparse
+import functools
 import glob
 import importlib
 import inspect
 import json
 import re
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -49,17 +51,18 @@ import flapenv  # noqa: F401  (registers the ids)
 from flapenv.registry import TASKS
 from flapenv.registry import task as task_spec
 from flapenv.envs.control import ControlModel, as_control_model
-from flapenv.jsonio import write_json
 
+from .. import cli
 from .. import registry as controllers
 from ..designs.averaged import averaged_design
 from ..designs.linear import closed_loop_monodromy, floquet_lqr, task_weights
-from ..rl import SB3Policy, latest_pointer
+from ..agents.policy import SB3Policy
+from ..agents.storage import latest_pointer
 from .episodes import CONSTRAINT_KEYS, POOLED, evaluate_controller, pool_runs, t_interval, wilson_interval
 from .gain_sweep import averaged_gain_sweep
 
 __all__ = ["evaluate_controller", "wilson_interval", "t_interval", "pool_runs", "load_agent", "default_agents",
-           "classical_designs", "summary_table", "SCENARIOS", "SCENARIO_KWARGS", "CONTROLLERS", "main"]
+           "classical_designs", "summary_table", "SCENARIOS", "SCENARIO_KWARGS", "CONTROLLERS", "build_parser", "main"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -262,12 +265,17 @@ def _num(r, key, ci_key, fmt):
     return f"{r[key]:{fmt}}{ci}"
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m controllers.evaluate", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--env", nargs="+", default=list(TASKS), choices=list(TASKS))
-    ap.add_argument("--episodes", type=int, default=100)
-    ap.add_argument("--seed", type=int, default=20_000)
+def build_parser():
+    """The command line (the vocabulary of :mod:`controllers.cli`)."""
+    ap = cli.parser("python -m controllers.evaluate", __doc__)
+    cli.add_env(ap, default=tuple(TASKS), help="tasks to evaluate on")
+    cli.add_seeds(ap, help="episode sets: seed s evaluates on the episodes from --episode-seed + "
+                           f"{cli.EPISODE_SEED_STRIDE} s; several seeds are pooled")
+    cli.add_episodes(ap, help="seeded episodes per controller, scenario and seed")
+    cli.add_episode_seed(ap, default=20_000)
+    cli.add_out(ap, help="directory for the figures (multipliers, trajectories, gain sweep)")
+    cli.add_json(ap)
+    cli.add_no_progress(ap)
     ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS,
                     help="which rows to run (default: all)")
     ap.add_argument("--agent", action="append", default=None, metavar="[LABEL=]RUN|MODEL.zip|module:factory",
@@ -279,12 +287,17 @@ def main(argv=None):
     ap.add_argument("--runs", dest="runs", type=Path, default=Path("runs"),
                     help="where train.py keeps its runs (default runs)")
     ap.add_argument("--no-multipliers", action="store_true", help="skip the closed-loop Floquet multiplier analysis")
-    ap.add_argument("--json", type=Path, default=None)
-    ap.add_argument("--figures", type=Path, default=None)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS))
-    ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--summary", type=Path, metavar="JSON",
                     help="only print the compact table (success, cost, violation rate per scenario) of a saved --json")
+    cli.add_deprecated(ap, "--seed", "--episode-seed", "episode_seed", type=cli.integer_type(0, cli.SEED_MAX))
+    cli.add_deprecated(ap, "--figures", "--out", "out", type=Path)
+    return ap
+
+
+def main(argv=None):
+    """Run the evaluation command; returns its exit status."""
+    ap = build_parser()
     args = ap.parse_args(argv)
     if args.summary is not None:
         try:
@@ -292,9 +305,10 @@ def main(argv=None):
         except (OSError, ValueError) as exc:
             ap.error(f"--summary {args.summary}: {exc}")
         print(summary_table(data))
-        return 0
-    if args.episodes < 1:
-        ap.error("--episodes must be >= 1")
+        return cli.EXIT_OK
+    episode_seeds = [cli.episode_seed(args.episode_seed, s) for s in args.seeds]
+    # with --json - the JSON is the output: the tables and notes go to stderr
+    say = functools.partial(print, file=sys.stderr if str(args.json) == "-" else sys.stdout)
     env_ids = [task_spec(a).id for a in args.env]
     ctrl = set(args.controllers)
     agents = {e: {} for e in env_ids}  # env_id -> label -> [policy per run]
@@ -306,7 +320,7 @@ def main(argv=None):
                 except (FileNotFoundError, ValueError, ImportError, AttributeError, TypeError) as exc:
                     ap.error(f"--agent {spec}: {exc}")
                 if not found:
-                    print(f"(--agent {spec}: trained on an env outside --env {' '.join(args.env)}; left out)")
+                    say(f"(--agent {spec}: trained on an env outside --env {' '.join(args.env)}; left out)")
                 for env_id, label, pol in found:
                     agents[env_id].setdefault(label, []).append(pol)
         else:
@@ -316,13 +330,13 @@ def main(argv=None):
                 except (FileNotFoundError, ValueError) as exc:
                     ap.error(f"agent for {alias}: {exc}")
                 if not found:
-                    print(f"(no trained agent for {alias}: no {args.runs}/{alias}__<algo>/latest; run train.py first)")
+                    say(f"(no trained agent for {alias}: no {args.runs}/{alias}__<algo>/latest; run train.py first)")
                 for label, pol in found:
                     agents[task_spec(alias).id].setdefault(label, []).append(pol)
 
     classical = [c for c in CONTROLLERS[:-1] if c in ctrl]
     total = sum((sum(controllers.controller(c).supports(a) for c in classical) + sum(len(v) for v in agents[e].values()))
-                * sum(a in SCENARIOS[sc] for sc in args.scenarios) for a, e in zip(args.env, env_ids))
+                * sum(a in SCENARIOS[sc] for sc in args.scenarios) for a, e in zip(args.env, env_ids)) * len(episode_seeds)
     bar = tqdm(total=total, unit="eval", disable=True if args.no_progress else None)
     results, multipliers, lines = {}, {}, []
     for alias in args.env:
@@ -349,16 +363,18 @@ def main(argv=None):
                 if alias not in SCENARIOS[sc]:
                     continue
                 bar.set_description(f"{alias}: {label}, {sc}")
-                per_run = []
+                per_run, sources = [], []
                 for pol in pols:
-                    per_run.append(evaluate_controller(pol, env_id, args.episodes, seed=args.seed,
-                                                       env_kwargs=SCENARIOS[sc][alias], record=1 if sc == "nominal" else 0))
-                    bar.update(1)
+                    for es in episode_seeds:
+                        per_run.append(evaluate_controller(pol, env_id, args.episodes, seed=es,
+                                                           env_kwargs=SCENARIOS[sc][alias],
+                                                           record=1 if sc == "nominal" else 0))
+                        sources.append({"source": getattr(pol, "source", None), "episode_seed": es})
+                        bar.update(1)
                 trajs = [r.pop("trajectories", None) for r in per_run]
                 r = pool_runs(per_run)
-                if len(pols) > 1:
-                    r["per_run"] = [dict(source=getattr(p, "source", None), **{k: x[k] for k in POOLED})
-                                    for p, x in zip(pols, per_run)]
+                if len(per_run) > 1:
+                    r["per_run"] = [dict(**src, **{k: x[k] for k in POOLED}) for src, x in zip(sources, per_run)]
                 if sc == "nominal":
                     res_env[key].update({k: v for k, v in r.items() if k != "dt"})
                     res_env[key]["_trajectory"] = trajs[0]
@@ -367,42 +383,42 @@ def main(argv=None):
                 name = label if len(pols) == 1 else f"{label} ({len(pols)} runs)"
                 lines.append((env_id, name, sc, r))
         results[env_id] = res_env
-        if args.figures:
-            _figures(args.figures, alias, model, mult, res_env)
+        if args.out:
+            _figures(args.out, alias, model, mult, res_env)
     bar.close()
 
-    print("| env | controller | scenario | success [95 % CI] | time in envelope [s] | mean cost [95 % CI] | mean effort "
+    say("| env | controller | scenario | success [95 % CI] | time in envelope [s] | mean cost [95 % CI] | mean effort "
           "| violation rate | worst margin (mean / min) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    say("|---|---|---|---|---|---|---|---|---|")
     nan = float("nan")
     for env_id, name, sc, r in lines:
-        print(f"| {env_id} | {name} | {sc} | {_pct(r)} | {r['mean_time_in_envelope_s']:.2f} / {r['episode_s']:.2f} | "
+        say(f"| {env_id} | {name} | {sc} | {_pct(r)} | {r['mean_time_in_envelope_s']:.2f} / {r['episode_s']:.2f} | "
               f"{_num(r, 'mean_cost', 'mean_cost_ci95', '.3g')} | {r['mean_effort']:.4f} | "
               f"{r.get('violation_rate', nan):.3f} | {r.get('mean_worst_margin', nan):.2f} / "
               f"{r.get('min_worst_margin', nan):.2f} |")
     if any(" runs)" in ln[1] for ln in lines):
-        print("(n runs: mean over the training runs, 95 % t interval over the runs)")
+        say("(n runs: mean over the training runs, 95 % t interval over the runs)")
     if multipliers:
-        print("\nClosed-loop Floquet multipliers (spectral radius): predicted by the design vs measured on the full model")
-        print("| env | controller | predicted | measured |")
-        print("|---|---|---|---|")
+        say("\nClosed-loop Floquet multipliers (spectral radius): predicted by the design vs measured on the full model")
+        say("| env | controller | predicted | measured |")
+        say("|---|---|---|---|")
     for env_id, mult in multipliers.items():
         ol = mult["open_loop"]
-        print(f"| {env_id} | open loop (averaged vs Floquet) | {np.max(np.abs(ol['averaged_predicted_multipliers'])):.4f} | "
+        say(f"| {env_id} | open loop (averaged vs Floquet) | {np.max(np.abs(ol['averaged_predicted_multipliers'])):.4f} | "
               f"{np.max(np.abs(ol['floquet'])):.4f} |")
         for name in ("averaged LQR", "Floquet LQR"):
             m = mult[name]
-            print(f"| {env_id} | {name} | {m['predicted_spectral_radius']:.4f} | {m['measured_spectral_radius']:.4f} |")
+            say(f"| {env_id} | {name} | {m['predicted_spectral_radius']:.4f} | {m['measured_spectral_radius']:.4f} |")
         for s in mult.get("averaged_LQR_gain_sweep", ()):
-            print(f"| {env_id} | averaged LQR, hold T/{s['hold']}, R × {s['R_scale']:g} | {s['predicted_spectral_radius']:.4f} | "
+            say(f"| {env_id} | averaged LQR, hold T/{s['hold']}, R × {s['R_scale']:g} | {s['predicted_spectral_radius']:.4f} | "
                   f"{s['measured_spectral_radius']:.4f} |")
     if args.json:
         clean = {e: {c: {k: v for k, v in d.items() if not k.startswith("_")} for c, d in r.items()} for e, r in results.items()}
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        write_json(args.json, {"results": clean, "multipliers": multipliers, "episodes": args.episodes,
-                               "seed": args.seed})
-        print(f"\nwrote {args.json}")
-    return 0
+        cli.write_json(args.json, {"results": clean, "multipliers": multipliers, "episodes": args.episodes,
+                                   "seed": episode_seeds[0], "episode_seeds": episode_seeds})
+        if str(args.json) != "-":
+            say(f"\nwrote {args.json}")
+    return cli.EXIT_OK
 
 
 def _multipliers(task, cd, sweep=True):
@@ -504,6 +520,4 @@ def _figures(out, alias, task, mult, res_env):
 
 
 if __name__ == "__main__":
-    import sys
-
-    sys.exit(main())
+    sys.exit(cli.run(main, prog="python -m controllers.evaluate"))
