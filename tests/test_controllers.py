@@ -501,3 +501,27 @@ def test_old_paths_warn_and_still_serve():
         assert old_averaged.alias_of(HawkmothTask()) == "hawkmoth"
     with pytest.raises(AttributeError):
         old_linear.averaged_lqr  # the continuous averaged LQR is gone
+
+
+def test_a_controller_registered_once_is_a_row_of_the_evaluator(tmp_path, monkeypatch):
+    """Adding a controller is one ControllerSpec: the evaluator (and the sweep and the video tool,
+    which read the same registry) runs it without further edits."""
+    import json
+
+    from controllers import registry
+    from controllers.benchmark.evaluate import main
+    from controllers.designs.linear import task_weights
+
+    def cheap(model):  # the Floquet LQR with ten times the input weight
+        Q, R = task_weights(model)
+        return floquet_lqr(model.interval_maps(), Q, 10 * R, name="cheap Floquet LQR")
+
+    spec = registry.ControllerSpec("cheap_lqr", "cheap Floquet LQR", "classical", design=cheap,
+                                   policy=LinearPolicy.from_design)
+    monkeypatch.setitem(registry._CONTROLLERS, spec.name, spec)
+    out = tmp_path / "ev.json"
+    assert main(["--env", "hawkmoth", "--controllers", "cheap_lqr", "floquet_lqr", "--episodes", "4",
+                 "--scenarios", "nominal", "--no-multipliers", "--no-progress", "--json", str(out)]) == 0
+    res = json.loads(out.read_text())["results"][flapenv.HAWKMOTH_ID]
+    assert set(res) == {"cheap_lqr", "Floquet_LQR"} and res["cheap_lqr"]["success_rate"] == 1.0
+    assert res["cheap_lqr"]["mean_effort"] < res["Floquet_LQR"]["mean_effort"]

@@ -150,7 +150,8 @@ def summary_table(data, scenarios=None):
 # ---------------------------------------------------------------------------------------------
 # agents: saved SB3 runs of any algorithm, or a factory of predict()-objects
 # ---------------------------------------------------------------------------------------------
-#: the rows ``--controllers`` picks from: the classical controllers and the trained agents
+#: the rows ``--controllers`` picks from: the classical controllers and the trained agents (the
+#: names at import; the command reads the registry when it parses its arguments)
 CONTROLLERS = (*controllers.names("classical"), "agents")
 _FACTORY_RE = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*")
 
@@ -276,8 +277,10 @@ def build_parser():
     cli.add_out(ap, help="directory for the figures (multipliers, trajectories, gain sweep)")
     cli.add_json(ap)
     cli.add_no_progress(ap)
-    ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS,
-                    help="which rows to run (default: all)")
+    rows = (*controllers.names("classical"), "agents")  # read now: a controller registered later is a row too
+    ap.add_argument("--controllers", nargs="+", default=list(rows), choices=rows,
+                    help="which rows to run (default: all): the classical controllers of controllers.registry, "
+                         "and the trained agents")
     ap.add_argument("--agent", action="append", default=None, metavar="[LABEL=]RUN|MODEL.zip|module:factory",
                     help="an agent to evaluate (repeatable): a train.py run directory or latest pointer or an SB3 "
                          "model .zip of any algorithm (its VecNormalize statistics required; a quoted pattern such as "
@@ -334,7 +337,7 @@ def main(argv=None):
                 for label, pol in found:
                     agents[task_spec(alias).id].setdefault(label, []).append(pol)
 
-    classical = [c for c in CONTROLLERS[:-1] if c in ctrl]
+    classical = [c for c in controllers.names("classical") if c in ctrl]
     total = sum((sum(controllers.controller(c).supports(a) for c in classical) + sum(len(v) for v in agents[e].values()))
                 * sum(a in SCENARIOS[sc] for sc in args.scenarios) for a, e in zip(args.env, env_ids)) * len(episode_seeds)
     bar = tqdm(total=total, unit="eval", disable=True if args.no_progress else None)
