@@ -169,7 +169,7 @@ def test_failed_trials_are_retried_from_their_checkpoint(grid):
 
 
 def test_trial_metrics_are_the_evaluator_s_on_paired_episodes(grid):
-    from controllers.evaluate import evaluate_controller
+    from controllers.benchmark.episodes import evaluate_controller
     from controllers.agents import SB3Policy
 
     out, _ = grid
