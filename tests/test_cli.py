@@ -80,7 +80,7 @@ def test_every_task_is_known_to_every_tool():
     for prog in TOOLS:
         ap = _module(prog).build_parser()
         for alias, spec in registry.TASKS.items():
-            assert ap.parse_args(["--env", spec.id]).env == [alias]
+            assert ap.parse_args(["--env", spec.id, "--out", "x.gif"]).env == [alias]
 
 
 def test_deprecated_spellings_still_work_with_a_note(capsys, tmp_path):
