@@ -22,8 +22,7 @@ _RENAMED = {"strict_json": ("flapenv.jsonio", "jsonable")}
 
 
 def _make_ppo(env, config, seed=0, tensorboard_log=None, verbose=0):
-    from controllers.agents.builders import make_model
-
+    make_model = importlib.import_module("controllers.agents.builders").make_model
     return make_model("ppo", env, config, seed=seed, tensorboard_log=tensorboard_log, verbose=verbose)
 
 

@@ -132,3 +132,17 @@ def test_commands_print_argparse_errors_not_tracebacks(cmd):
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 2, run.stderr
     assert "error: argument --env: unknown task 'moth'" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_video_of_any_task_and_controller_with_json(tmp_path, capsys):
+    video = _module("python -m controllers.video")
+    out = tmp_path / "v.gif"
+    assert video.main(["--env", "bird_gusts", "--controller", "open_loop", "--out", str(out), "--decisions", "2",
+                       "--frames-per-decision", "1", "--episodes", "2", "--json", "-", "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    info = __import__("json").loads(text[text.index("{"):])
+    assert out.exists() and info["env"] == "flapenv/BirdGusts-v0" and info["seeds"] == [0, 1]
+    assert info["frames"] == 2 * 3 and info["controller"] == "open loop"
+    with pytest.raises(SystemExit) as ex:  # a frame count that does not divide a decision's RK4 steps
+        video.main(["--env", "bird", "--out", str(out), "--frames-per-decision", "7", "--decisions", "1"])
+    assert ex.value.code == 2 and "render_frames_per_decision" in capsys.readouterr().err

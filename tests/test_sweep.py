@@ -199,6 +199,14 @@ def test_aggregated_outputs_with_intervals(grid):
     assert sweep.aggregate_dir(out, reps=2000) == rows
 
 
+def test_aggregate_writes_json_on_request(grid, tmp_path, capsys):
+    out, _ = grid
+    assert sweep.main(["--aggregate", str(out), "--reps", "200", "--json", str(tmp_path / "agg.json")]) == 0
+    rows = json.loads((tmp_path / "agg.json").read_text())["rows"]
+    assert {(r["method"], r["scenario"]) for r in rows} == {("ppo", "nominal"), ("averaged_lqr", "nominal")}
+    assert "| hawkmoth | ppo | nominal | 2 |" in capsys.readouterr().out
+
+
 def test_interrupted_sweep_resumes_without_rerunning_finished_trials(ray_local, tmp_path):
     out = tmp_path / "resumable"
     env = dict(os.environ, PYTHONUNBUFFERED="1")

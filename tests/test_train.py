@@ -46,7 +46,8 @@ def fake_evaluate(success_rate=0.0):
 def base_run(tmp_path_factory):
     """One real run: 512 steps, checkpoints at 256 and 512, a periodic and the final evaluation."""
     out = tmp_path_factory.mktemp("run") / "hawkmoth"
-    rc = train.main(["--timesteps", "512", "--eval-freq", "512", "--checkpoint-freq", "256", "--out", str(out)] + TINY)
+    rc = train.main(["--timesteps", "512", "--eval-freq", "512", "--checkpoint-freq", "256", "--out", str(out),
+                     "--json", str(out.parent / "summary-copy.json")] + TINY)
     assert rc == 0
     return out
 
@@ -129,6 +130,10 @@ def test_run_files_are_paired_and_json_is_strict(base_run):
     model, _, _ = load_pair(base_run)
     assert policy_digest(model) == summary["policy_sha256"] and model.num_timesteps == summary["timesteps"] == 512
     assert not [p for p in base_run.rglob("*.tmp")]  # no temporary files left behind
+
+
+def test_json_option_writes_the_summary(base_run):
+    assert strict_load(base_run.parent / "summary-copy.json") == strict_load(base_run / "summary.json")
 
 
 def test_strict_json_maps_non_finite_to_null():
@@ -303,7 +308,7 @@ def test_td3_trains_saves_and_evaluates(algo, tmp_path, monkeypatch):
 
 
 def test_default_run_directories_never_collide_and_latest_follows(tmp_path, monkeypatch):
-    from controllers.evaluate import default_agents
+    from controllers.benchmark.evaluate import default_agents
     from controllers.agents import RUN_NAME_RE, read_pointer, resolve_model_path
 
     monkeypatch.chdir(tmp_path)  # runs/ is relative to the working directory
@@ -365,3 +370,48 @@ def test_progress_lines_and_tensorboard_metrics(tmp_path, capsys):
     # SB3's own, beside ours; rollout/success_rate: SB3 picked up the env's info["is_success"]
     assert {"rollout/ep_rew_mean", "rollout/success_rate"} <= tags
     assert [e.step for e in acc.Scalars("eval/success_rate")] == [512, 1024]
+
+
+def test_old_module_paths_warn_and_still_serve():
+    import controllers.rl as old_rl
+    import controllers.training as old_training
+    from controllers import agents
+    from controllers.agents import storage
+    from flapenv import jsonio
+
+    for name in ("CONFIGS", "SB3Policy", "load_pair", "make_model", "with_overrides", "vecnormalize_path"):
+        with pytest.warns(DeprecationWarning, match=f"controllers.rl.{name} is deprecated"):
+            assert getattr(old_rl, name) is getattr(agents, name)
+    with pytest.warns(DeprecationWarning, match="jsonio"):
+        assert old_rl.strict_json is jsonio.jsonable and old_rl.write_atomic is jsonio.write_atomic
+    with pytest.warns(DeprecationWarning, match="CONFIGS\\['ppo'\\]"):
+        assert old_rl.PPO_CONFIGS is agents.CONFIGS["ppo"]
+    with pytest.warns(DeprecationWarning, match="make_model"):
+        assert callable(old_rl.make_ppo)
+    with pytest.warns(DeprecationWarning, match="sb3_kwargs"):
+        assert agents.PPOConfig().ppo_kwargs() == agents.PPOConfig().sb3_kwargs()
+    with pytest.warns(DeprecationWarning, match="controllers.agents.training.main"):
+        assert old_training.main is train.main
+    with pytest.warns(DeprecationWarning, match="controllers.agents.storage.acquire_lock"):
+        assert old_training.acquire_lock is storage.acquire_lock
+    with pytest.warns(DeprecationWarning, match="jsonio"):
+        assert old_training.strict is jsonio.jsonable
+    with pytest.raises(AttributeError):
+        old_rl.no_such_name  # noqa: B018
+
+
+def test_every_task_has_a_configuration_for_every_algorithm():
+    import flapenv.registry as registry
+    from controllers.agents import ALGOS, CONFIGS, config_for
+
+    for algo in ALGOS:
+        for spec in registry.TASKS.values():
+            cfg = config_for(algo, spec.alias)
+            assert cfg.algo == algo and cfg is config_for(algo, spec.id)
+            if spec.id in CONFIGS[algo]:
+                assert cfg is CONFIGS[algo][spec.id]
+            else:  # its flier's first configured task
+                first = next(t for t in registry.TASKS.values() if t.flier == spec.flier and t.id in CONFIGS[algo])
+                assert cfg is CONFIGS[algo][first.id]
+    with pytest.raises(ValueError, match="algo"):
+        config_for("dqn", "hawkmoth")

@@ -37,7 +37,7 @@ def make_training_env(env_id, n_envs, seed, *, native=True, env_kwargs=None, nor
     env_id = registry.task(env_id).id
     env_kwargs = dict(env_kwargs or {})
     if native:
-        from flapenv.envs.sb3 import SB3VecEnv
+        from flapenv.envs.sb3 import SB3VecEnv  # (imports stable-baselines3: the [train] extra)
 
         venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **env_kwargs)
         env = VecMonitor(SB3VecEnv(venv, seed=seed), info_keywords=("is_success",))
