@@ -9,7 +9,8 @@ Ray sweeps of ``controllers.sweep``).
 
 import sys
 
-from controllers.agents.training import main
+from controllers import cli
+from controllers.agents.training import PROG, main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli.run(main, prog=PROG))

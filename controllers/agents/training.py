@@ -577,4 +577,4 @@ def _run(args, sig, held, on_event):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli.run(main, prog=PROG))
