@@ -776,6 +776,15 @@ def _flap_guess(p, U2, lift_margin=1.06):
     return np.array([0.0, (V / (1j * w)).real, 0.0, 0.0, V.real, 0.0]), U1
 
 
+def _torques(U1, U2):
+    """Flier inputs u = (U1, U2) [N m], shape ``U1.shape + (2,)``."""
+    U1 = np.asarray(U1, dtype=float)
+    u = np.empty(U1.shape + (2,))
+    u[..., 0] = U1
+    u[..., 1] = U2
+    return u
+
+
 def hover_orbit(p=None, U2=None, n_steps: int = 480, x_guess=None, U1_guess=None,
                 n_segments: int = 1, tol: float = 1e-10, max_iter: int = 30):
     """Hover periodic orbit of the full time-periodic model, U1 free, U2 fixed (the gauge).
@@ -808,10 +817,10 @@ def hover_orbit(p=None, U2=None, n_steps: int = 480, x_guess=None, U1_guess=None
         x_guess = xg if x_guess is None else x_guess
         U1_guess = U1g if U1_guess is None else U1_guess
 
-    # the shooting's parameter is the torque pair (U1 per member, U2)
+    # the shooting's parameter is the input array u = (U1 per member, U2), built once per theta
     res = shoot(
         FlierField(HawkmothFlier(p)).f, p.period, x_guess, n_segments=n_segments, n_steps=n_steps, jac="fd",
-        theta0=[U1_guess], make_p=lambda th: (th[..., 0], U2), conditions=[FixedCondition(0, 0.0)],
+        theta0=[U1_guess], make_p=lambda th: _torques(th[..., 0], U2), conditions=[FixedCondition(0, 0.0)],
         scale=SCALE, theta_scale=[Ud], batched_theta=True, tol=tol, max_iter=max_iter,
     )
     res.U1 = float(res.theta[0])
@@ -855,8 +864,10 @@ def hover_orbit_reference(p=None, U2=None, x_guess=None, U1_guess=None, rtol: fl
     flier = HawkmothFlier(p)
 
     def flow(x0, U1):
+        u = np.array([U1, U2])
+
         def rhs(t, y):
-            fx, J, Yx = flier.f_dfdx_and_input_field(t, y[:6], (U1, U2))
+            fx, J, Yx = flier.f_dfdx_and_input_field(t, y[:6], u)
             out = np.empty(48)
             out[:6] = fx
             out[6:42] = (J @ y[6:42].reshape(6, 6)).ravel()
