@@ -91,6 +91,8 @@ from scipy.special import beta as _beta_fn
 
 from flapenv.checks import is_number, number
 
+from .protocol import AdvanceResult, as_mods, batch_inputs, check_state, count, rk4_advance_wind
+
 __all__ = [
     "HawkmothParams",
     "HawkmothFlier",
@@ -1051,7 +1053,7 @@ def eom(x, p=None, sigma=None):
 
 def _finite_input(name, v, tail=()):
     """``v`` as a float array (or a finite Python float), finite, last axis ``tail[0]`` if given."""
-    if not tail and isinstance(v, (float, int)) and is_number(v):
+    if not tail and (type(v) is float or is_number(v)):  # the common scalar first: a hot path
         if not math.isfinite(v):
             raise ValueError(f"{name} must be finite")
         return float(v)
@@ -1104,8 +1106,6 @@ class HawkmothFlier:
         return np.array([self.params.U_dagger, 0.0])
 
     def _cols(self, t, x, u, wind, mods):
-        from .protocol import as_mods, check_state
-
         x = check_state(x, 6, STATE_NAMES)
         t = _finite_input("t", t)
         u = self.u_nominal if u is None else _finite_input("u", u, (2, "(U1, U2) [N m]"))
@@ -1188,8 +1188,6 @@ class HawkmothFlier:
             non-finite (that member is frozen at its last finite state). Never raises for a
             diverging member.
         """
-        from .protocol import AdvanceResult, as_mods, batch_inputs, check_state, count, rk4_advance_wind
-
         x = check_state(x, 6, STATE_NAMES)
         if x.ndim != 2:
             raise ValueError(f"x must have shape (N, 6) = {list(STATE_NAMES)}, got {x.shape}")
