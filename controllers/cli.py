@@ -32,9 +32,11 @@ accepted for one release by :func:`add_deprecated`, which prints a note naming t
 spelling on stderr. JSON output goes through :mod:`flapenv.jsonio` (strict: ``NaN`` is
 ``null``), argument checks through :mod:`flapenv.checks`.
 
-A tool's ``main(argv=None)`` returns its exit status; its ``__main__`` block is
-``sys.exit(cli.run(main))``, which turns Ctrl-C into 130 and a :class:`UsageError` raised
-after parsing into ``prog: error: ...`` and 2.
+A tool's ``build_parser()`` adds these options (and its own) to :func:`parser`; its
+``main(argv=None)`` returns its exit status and its ``__main__`` block is
+``sys.exit(cli.run(main, prog=PROG))``, which turns Ctrl-C into 130 and a :class:`UsageError`
+raised after parsing into ``prog: error: ...`` and 2. A new option every tool should share goes
+here, as one more ``add_...`` function.
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ EXIT_USAGE = 2
 EXIT_LOCKED = 3
 EXIT_INTERRUPTED = 130  # 128 + SIGINT
 SEED_MAX = 2**31 - 1  # numpy's and SB3's seeds are 32-bit
+MAX_SEEDS = 100_000  # in one range: a typo such as 0-20000000 is refused, not expanded
 #: the episodes of run seed s start at episode_seed + EPISODE_SEED_STRIDE * s (paired across methods)
 EPISODE_SEED_STRIDE = 10_000
 
@@ -133,7 +136,9 @@ def parse_seeds(items: Iterable) -> tuple:
     out = []
     for it in items:
         if checks.is_integer(it):
-            out.append(checks.integer("seeds", it, lo=0, hi=SEED_MAX))
+            if not 0 <= it <= SEED_MAX:
+                raise ValueError(f"seeds must be integers in [0, {SEED_MAX}], got {it}")
+            out.append(int(it))
             continue
         for part in str(it).split(","):
             part = part.strip()
@@ -150,6 +155,8 @@ def parse_seeds(items: Iterable) -> tuple:
             for s in (lo, hi):
                 if not 0 <= s <= SEED_MAX:
                     raise ValueError(f"seeds must be integers in [0, {SEED_MAX}], got {s}")
+            if hi - lo >= MAX_SEEDS:
+                raise ValueError(f"seeds: {part!r} holds {hi - lo + 1} seeds, more than {MAX_SEEDS}")
             out.extend(range(lo, hi + 1))
     return tuple(out)
 
