@@ -2,12 +2,13 @@
 aggregated over seeds with interquartile means and stratified-bootstrap confidence intervals.
 
 One trial is one (env, method, seed). A *method* is an RL algorithm of ``train.py`` (``ppo``,
-``sac``, ``td3``: trained by :func:`controllers.agents.training.main` in the Ray worker, in-process,
-then evaluated) or a classical controller of ``controllers.evaluate`` (``open_loop``,
-``averaged_lqr``, ``floquet_lqr``, ``averaged_lqi``, ``floquet_lqi``, ``mpc``: designed, then
-evaluated). Every trial is evaluated on every scenario of the sweep (``nominal``, ``gust``,
-``randomized``, …: :data:`controllers.evaluate.SCENARIOS`) on the same seeded episodes for a
-given seed ``s`` (``episode_seed + 10000·s``, :func:`controllers.cli.episode_seed`), so methods are compared on paired episodes; the seed
+``sac``, ``td3``: trained by :func:`controllers.agents.training.main` in the Ray worker,
+in-process, then evaluated) or a classical controller of :mod:`controllers.registry`
+(``open_loop``, ``averaged_lqr``, ``floquet_lqr``, ``averaged_lqi``, ``floquet_lqi``, ``mpc``:
+designed, then evaluated). Every trial is evaluated on every scenario of the sweep
+(``nominal``, ``gust``, ``randomized``, …: :data:`controllers.benchmark.evaluate.SCENARIOS`) on
+the same seeded episodes for a given seed ``s`` (``episode_seed + 10000·s``,
+:func:`controllers.cli.episode_seed`), so methods are compared on paired episodes; the seed
 of a classical controller only picks those episodes (its design is deterministic).
 
 Examples::
