@@ -30,8 +30,8 @@ def is_integer(v) -> bool:
 def _interval(lo, hi, lo_open, hi_open, unit) -> str:
     left = "(" if lo_open else "["
     right = ")" if hi_open else "]"
-    a = "-inf" if lo is None else f"{lo:g}"
-    b = "inf" if hi is None else f"{hi:g}"
+    a = "-inf" if lo is None else (f"{lo:d}" if is_integer(lo) else f"{lo:g}")
+    b = "inf" if hi is None else (f"{hi:d}" if is_integer(hi) else f"{hi:g}")
     return f"in {left}{a}, {b}{right}" + (f" {unit}" if unit else "")
 
 

@@ -405,7 +405,7 @@ by Floquet analysis like the level cycle: {targets}. An episode starts on the le
 {start_text} from the target in the reward's weighted norm (mostly forward speed: the climb
 cycle flies 0.65 m/s faster, the descent 0.70 m/s slower), and succeeds if it ends within the
 success radius ({radius:g}) of the target. (The paper's 44° / 42° are only 0.42 / 0.83 from level:
-the climb would start inside its own success radius; :data:`flapenv.analyses.trim.AMPLITUDE_CYCLES`.)"""
+the climb would start inside its own success radius; :data:`flapenv.trimming.AMPLITUDE_CYCLES`.)"""
 _CLIMB_CYCLE = {"climb": "A_sx = 45.5°, climbing at +0.12 m/s (``flapenv/data/bird_climb_trim.npz``, μ = 1.396)",
                 "descend": "A_sx = 41.0°, descending at −0.11 m/s (``flapenv/data/bird_descend_trim.npz``, μ = 1.413)"}
 _CLIMB_START = {"climb": "1.35", "descend": "1.43"}
@@ -428,7 +428,7 @@ def _climb_notes(targets):
         "observation": "at the start on the level cycle about " + _CLIMB_OBS[t] + f" for the {t}",
         "amplitude_range_deg": "must cover the level cycle's offset",
         "start": "**level-flight** cycle",
-        "trim": "the *level* :class:`~flapenv.trim.TrimCycle` solved for ``params``, to start on; the target "
+        "trim": "the *level* :class:`~flapenv.cycles.TrimCycle` solved for ``params``, to start on; the target "
                 "cycle for other parameters is solved once and cached",
     }
 

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 import flapenv
-from controllers.linear import floquet_lqr, interval_maps, task_weights
+from controllers.designs.linear import floquet_lqr, interval_maps, task_weights
 from controllers.policies import LinearPolicy, ZeroPolicy
-from controllers.evaluate import evaluate_controller
-from flapenv.analyses.trim import AMPLITUDE_CYCLES
+from controllers.benchmark.episodes import evaluate_controller
+from flapenv.trimming import AMPLITUDE_CYCLES
 from flapenv.envs.disturbances import GustSchedule
-from flapenv.trim import load_trim
+from flapenv.cycles import load_trim
 
 NEW_IDS = [flapenv.HAWKMOTH_ALTITUDE_ID, flapenv.HAWKMOTH_GUSTS_ID, flapenv.BIRD_CLIMB_ID, flapenv.BIRD_GUSTS_ID,
            flapenv.BIRD_DESCEND_ID]

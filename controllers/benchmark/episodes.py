@@ -60,7 +60,7 @@ def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=No
     JSON files). (Not SB3's ``evaluate_policy``, which returns the mean and std of the return.)
 
     A policy with a ``check_compatible(observation_space, action_space, env_id)`` method (e.g.
-    :class:`controllers.rl.SB3Policy`) is checked against the environment first: a model
+    :class:`controllers.agents.policy.SB3Policy`) is checked against the environment first: a model
     trained on another environment is refused with a ValueError naming the mismatch.
 
     The deviation cost and the decision interval are those of the env's

@@ -23,10 +23,7 @@ import numpy as np
 from analysis import linearize
 from flapenv.registry import FLIERS, TASKS, alias_of
 
-try:  # the averaged equilibrium solver's current name, else its earlier one
-    from analysis import averaged_equilibrium
-except ImportError:  # pragma: no cover
-    from analysis import trim as averaged_equilibrium
+from analysis import averaged_equilibrium
 
 __all__ = ["ControlModel", "IntervalMaps", "AveragedModel", "observation_layout", "decode_observation",
            "cycle_interval_maps", "as_control_model"]
@@ -150,16 +147,11 @@ def _bird_averaged(model, n_samples: int = 160) -> AveragedModel:
 
 #: how each flier is averaged (a flier without an entry has no averaged model)
 AVERAGERS = {"hawkmoth": _hawkmoth_averaged, "bird": _bird_averaged}
-_STUDIES = ("flapenv.studies", "flapenv.analyses")  # the model studies' package, current name first
 
 
 def _study(flier_name):
-    for pkg in _STUDIES:
-        try:
-            return importlib.import_module(f"{pkg}.{flier_name}")
-        except ModuleNotFoundError:
-            continue
-    raise ModuleNotFoundError(f"no study module for the {flier_name} flier in {_STUDIES}")
+    # imported on demand: one flier's averaging never compiles the other's kernels
+    return importlib.import_module(f"flapenv.studies.{flier_name}")
 
 
 # ---------------------------------------------------------------------------------------------

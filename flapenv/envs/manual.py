@@ -15,7 +15,7 @@ import sys
 import numpy as np
 
 from .. import registry
-from ..analyses.trim import GRID_STEPS
+from ..trimming import GRID_STEPS
 from .config import CONFIG_DEFAULTS, RESET_OPTIONS
 from .disturbances import GustSchedule
 from .realism import REALISM_KEYS
@@ -180,7 +180,7 @@ def manual(name: str) -> str:
     args += [arg(a, notes.get(a.name, "")) for a in f.arguments]
     pcls = f.params_class.replace(":", ".")
     args += [f"``params`` (:class:`~{pcls}`)",
-             "``trim`` (" + notes.get("trim", "a :class:`~flapenv.trim.TrimCycle` solved for ``params``") + ")"]
+             "``trim`` (" + notes.get("trim", "a :class:`~flapenv.cycles.TrimCycle` solved for ``params``") + ")"]
     if spec.fixed:
         args.append("fixed by this id: " + ", ".join(f"``{k}={x!r}``" for k, x in spec.fixed.items()))
     parts += ["", "## Arguments", ", ".join(args) + ", " + COMMON_ARGS_DOC.format(

@@ -55,7 +55,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import OptimizeResult
 
-from analysis import FixedCondition, shoot, trim as _trim, linearize as _linearize
+from analysis import FixedCondition, averaged_equilibrium as _trim, linearize as _linearize, shoot
 from flapenv.models.hawkmoth import HawkmothFlier, HawkmothParams
 from flapenv.models.protocol import FlierField
 

@@ -117,7 +117,7 @@ def test_variational_overhead_moderate_field():
 
 def test_shooting_overhead_on_the_project_models():
     """The same ratio on the two real vector fields (hover orbit, bird reference cycle)."""
-    from flapenv.analyses.bird import PAPER_GUESS
+    from flapenv.studies.bird import PAPER_GUESS
     from flapenv.models import hawkmoth as hm
     from flapenv.models.bird import BirdModel
 

@@ -13,8 +13,8 @@ import numpy as np
 from ... import checks
 from ...models.protocol import Flier
 from ...registry import FlierSpec, Randomizable, TaskSpec
-from ...analyses.trim import flier_of, mismatch, trim_for
-from ...trim import TrimCycle
+from ...trimming import flier_of, mismatch, trim_for
+from ...cycles import TrimCycle
 
 __all__ = ["FlierTask", "Randomizable", "resolve_trim", "build_task", "load_class"]
 
@@ -114,8 +114,8 @@ class FlierTask:
 
 def resolve_trim(name: str, params, trim) -> TrimCycle:
     """The trim cycle an environment flies: ``trim`` if given (it must have been solved for
-    ``params``), else :func:`flapenv.analyses.trim.trim_for` (shipped, cached or solved);
-    ``name`` is a cycle name of :data:`flapenv.trim.SHIPPED` (e.g. ``"bird_climb"``)."""
+    ``params``), else :func:`flapenv.trimming.trim_for` (shipped, cached or solved);
+    ``name`` is a cycle name of :data:`flapenv.cycles.SHIPPED` (e.g. ``"bird_climb"``)."""
     if trim is None:
         return trim_for(name, params)
     if not isinstance(trim, TrimCycle):

@@ -14,7 +14,7 @@ import numpy as np
 
 from ... import registry
 from ...models.bird import BirdFlier, BirdParams, get_model
-from ...trim import TrimCycle
+from ...cycles import TrimCycle
 from ..disturbances import GustSchedule
 from . import FlierTask, resolve_trim
 
@@ -25,7 +25,7 @@ _ARGS = {a.name: a for a in _SPEC.arguments}
 _TARGET = {a.name: a for a in registry.TASKS["bird_climb"].arguments}["target"]
 
 #: ``target`` of ``flapenv/BirdClimb-v0`` -> the shipped cycle it regulates to
-#: (:data:`flapenv.analyses.trim.AMPLITUDE_CYCLES`: A_sx = 45.5° climbs at +0.12 m/s, 41.0°
+#: (:data:`flapenv.trimming.AMPLITUDE_CYCLES`: A_sx = 45.5° climbs at +0.12 m/s, 41.0°
 #: descends at −0.11 m/s; why these amplitudes is written there).
 CLIMB_TARGETS = dict(registry.CLIMB_TARGETS)
 #: The gust schedule of ``flapenv/BirdGusts-v0`` (its declaration's).
@@ -61,7 +61,7 @@ class BirdTask(FlierTask):
 
     spec = _SPEC
     name = "BirdFlight"
-    cycle = "bird"  # the reference cycle's name (flapenv.trim.SHIPPED)
+    cycle = "bird"  # the reference cycle's name (flapenv.cycles.SHIPPED)
 
     def __init__(self, params: Optional[BirdParams] = None, trim: Optional[TrimCycle] = None,
                  amplitude_range_deg: float = _ARGS["amplitude_range_deg"].default,

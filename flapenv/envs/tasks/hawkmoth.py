@@ -11,7 +11,7 @@ import numpy as np
 
 from ... import registry
 from ...models import hawkmoth as hm
-from ...trim import TrimCycle
+from ...cycles import TrimCycle
 from ..disturbances import GustSchedule
 from . import FlierTask, resolve_trim
 
