@@ -1,7 +1,7 @@
 """Benchmarks of the compiled bird kernel vs the numpy implementations it replaced (not run by
 default: ``pytest -m bench -s tests/benchmarks/test_bird_kernel_bench.py``).
 
-"before" is ``tests/_bird_oracle.py``: the former per-member numpy field ``ActuatedBird`` (with
+"before" is ``tests/models/_bird_oracle.py``: the former per-member numpy field ``ActuatedBird`` (with
 its geometry memo and dedupe; the environments integrated it with :func:`analysis.rk4` at float
 times) and the former full-system ``BirdModel`` (``FullModel``, loads per distinct time).
 "compiled" is :class:`BirdFlier` (field; ``advance`` = the RK4 loop in compiled code on the grid
@@ -27,7 +27,7 @@ from analysis import rk4
 from flapenv.models.bird import BirdFlier, BirdModel, BirdParams
 from flapenv.models.protocol import Mods
 
-from .. import _bird_oracle as oracle
+from ..models import _bird_oracle as oracle
 
 pytestmark = pytest.mark.bench
 

@@ -5,7 +5,7 @@ diagnostics and the checks of the circulation against the full system).
 No load is computed here: every load evaluation of the package runs in the compiled kernel
 (:mod:`.kernel`) on the shape tables of :mod:`.tables` (the mirror-folded equivalent of the system
 below). The parity iteration and the numpy load kernel of earlier versions live on as the test
-oracle (``tests/_bird_oracle.py``).
+oracle (``tests/models/_bird_oracle.py``).
 """
 
 from __future__ import annotations

@@ -24,8 +24,8 @@ scales:
 circulation are symmetric (Gamma_i = Gamma_{15-i}; the shed strength at the body mid point is 0),
 so the 16x16 system of §8 is solved as the equivalent 8x8 system of the right wing with the
 mirrored trailing vortices folded in, and the totals are twice the right-wing sums (F_xw = 0).
-Identical to the full system up to round-off (``tests/test_bird_kernel.py`` compares with the
-full-system numpy oracle ``tests/_bird_oracle.py``).
+Identical to the full system up to round-off (``tests/models/test_bird_kernel.py`` compares with the
+full-system numpy oracle ``tests/models/_bird_oracle.py``).
 
 **Wind** (inertial, W_x forward-horizontal, W_z down [m/s], uniform around the bird): the loads
 are those at the air-relative velocity (u - W_x', w - W_z', q) with the body-axis wind of

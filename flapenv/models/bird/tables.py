@@ -11,7 +11,7 @@ shoulder_z laws are zero (sweep kept). S is tabulated here (with numpy, the geom
 rotation of each member's own flapping amplitude. Exceptions, at round-off level only: decisions
 at exact ties (nearest-vertex choice of §6.2, the smoothing trigger of §6.1 at its switching
 instant) and the 1e-20 added to the chord vector of §6.3, which matters only at the tip point
-(a junction, never a centre). ``tests/test_bird_actuated.py`` checks the split against full
+(a junction, never a centre). ``tests/models/test_bird_actuated.py`` checks the split against full
 rebuilds.
 
 A table set does not depend on the flapping amplitude, the shoulder offset or the body: one set

@@ -13,7 +13,7 @@ import pytest
 
 from controllers import cli
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # module of each tool's main(argv) and build_parser(); whether it takes several envs / seeds
 TOOLS = {
     "train.py": ("controllers.agents.training", False),

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from analysis import fd_param_sensitivity, fd_stm, rk4, rk4_variational
-from tests.systems import duffing, duffing_jac, vdp, vdp_jac
+from tests.analysis.systems import duffing, duffing_jac, vdp, vdp_jac
 
 P_DUFF = (0.3, 1.0, 0.5, 0.8, 1.2)
 

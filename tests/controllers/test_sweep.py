@@ -16,7 +16,7 @@ import pytest
 from controllers.benchmark import sweep
 from controllers.benchmark.sweep import SweepSpec, iqm, parse_seeds, stratified_bootstrap_ci
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # PPO on 4 envs: 1024-step evaluation (and checkpoint) intervals, 2048 steps in all
 TINY = ["--timesteps", "2048", "--eval-freq", "1024", "--episodes", "8", "--periodic-episodes", "4",
         "--set", "ppo.n_envs=4", "--set", "ppo.batch_size=256", "--reps", "2000"]

@@ -2,7 +2,7 @@
 
 Reference data: ``bird-loads-sample.json`` (loads of the authors' code in parity mode at the state
 (16, 0.5, 0.1, 0.01) for t = kT/8 and all intermediate stages at t = 0). It is looked up in
-``tests/data/``, then ``$FLAPENV_SPEC_DIR``, then ``<repo>/../docs/spec/``.
+``tests/models/data/``, then ``$FLAPENV_SPEC_DIR``, then ``<repo>/../docs/spec/``.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ def _sample_path():
     cands = [here / "data" / "bird-loads-sample.json"]
     if os.environ.get("FLAPENV_SPEC_DIR"):
         cands.append(Path(os.environ["FLAPENV_SPEC_DIR"]) / "bird-loads-sample.json")
-    cands.append(here.parent.parent / "shared" / "spec" / "bird-loads-sample.json")
+    cands.append(here.parents[2] / "shared" / "spec" / "bird-loads-sample.json")
     for c in cands:
         if c.is_file():
             return c

@@ -1,6 +1,8 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+
+pytest.importorskip("stable_baselines3", reason="the SB3 adapter tests need the [train] extra")
 from stable_baselines3.common.env_util import make_vec_env
 
 import flapenv

@@ -17,7 +17,7 @@ import pytest
 
 from controllers.agents.storage import load_pair, policy_digest, sha256, vecnormalize_path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TINY = ["--n-envs", "4", "--episodes", "2", "--no-progress"]  # one rollout = 512 steps
 
 

@@ -17,7 +17,7 @@ import flapenv
 #: every registered id (the contract: checkers, seeding, scalar == vector, validation, rendering)
 ENV_IDS = [i for i in flapenv.ENV_IDS if i in gym.registry]
 #: the regulation tasks, whose episodes start on the reference cycle in calm air (the physics
-#: tests below that assume it; the tasks beyond regulation have theirs in tests/test_tasks.py)
+#: tests below that assume it; the tasks beyond regulation have theirs in tests/envs/test_tasks.py)
 REGULATION_IDS = [flapenv.HAWKMOTH_ID, flapenv.BIRD_ID]
 
 # Warnings we accept from the checkers, and why: none is needed today (both checkers are silent);

@@ -5,7 +5,7 @@ from scipy.optimize import brentq
 from scipy.special import mathieu_a, mathieu_b
 
 from analysis import floquet, monodromy, shoot, transport
-from tests.systems import mathieu, mathieu_jac
+from tests.analysis.systems import mathieu, mathieu_jac
 
 
 def test_constant_coefficient_multipliers():

@@ -2,7 +2,7 @@
 u = (A_sx [rad], r_sh_z [m]), wind, mass/inertia scales.
 
 The reference is the full 16-element numpy implementation of earlier versions on a full
-geometry rebuild for each member's own parameters (``tests/_bird_oracle.py``, ``FullModel``):
+geometry rebuild for each member's own parameters (``tests/models/_bird_oracle.py``, ``FullModel``):
 the flier reorganises the same computation (rotation of tabulated shapes, mirror-folded 8x8
 system, compiled kernel) and must agree to round-off. Round-off is amplified by the kinematic
 backward difference (|C| ~ 0.7 m, delta_kin = 2.5e-5 s: ~3e-12 m/s in v_kin), hence the

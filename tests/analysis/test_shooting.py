@@ -6,7 +6,7 @@ from analysis import FixedCondition, MeanCondition, ShootingResult, continue_orb
 from analysis._shooting.lm import levenberg_marquardt
 from analysis._shooting.problem import Iterate, ShootingProblem
 from analysis._shooting.result import shooting_result
-from tests.systems import duffing, duffing_jac, vdp, vdp_jac
+from tests.analysis.systems import duffing, duffing_jac, vdp, vdp_jac
 
 P_DUFF = (0.3, 1.0, 0.5, 0.8, 1.2)
 T_DUFF = 2 * np.pi / 1.2

@@ -177,7 +177,7 @@ def test_deprecated_module_paths_still_work_and_warn():
     import sys
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     code = """
 import warnings
 warnings.simplefilter("error", DeprecationWarning)

@@ -1,5 +1,5 @@
 """Tests of the compiled bird kernel (``flapenv.models.bird.kernel``) through :class:`BirdFlier`
-and :class:`BirdModel`, against the numpy oracle of earlier versions (``tests/_bird_oracle.py``):
+and :class:`BirdModel`, against the numpy oracle of earlier versions (``tests/models/_bird_oracle.py``):
 field and loads on random states, amplitudes, offsets, winds and scales; the analytic Jacobian;
 the compiled RK4 loop; grid-index tables; non-finite members; argument errors.
 

@@ -439,7 +439,7 @@ def _source(mod):
     return p / "__init__.py" if (p / "__init__.py").exists() else (p.with_suffix(".py") if p.with_suffix(".py").exists() else None)
 
 
-ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 #: the layered modules: designs, policies, registry, benchmark (evaluation), and the env's interface
 LAYERED = sorted([*ROOT.glob("controllers/designs/*.py"), *ROOT.glob("controllers/policies/*.py"),
                   ROOT / "controllers/registry.py", ROOT / "controllers/benchmark/episodes.py",
