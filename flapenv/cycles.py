@@ -16,13 +16,15 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import io
 import json
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
+
+from flapenv.jsonio import dumps, write_atomic
 
 DATA_DIR = Path(__file__).parent / "data"
 #: The command that regenerates the shipped files (named in every load error).
@@ -40,7 +42,27 @@ SHIPPED = {"hawkmoth": "hawkmoth", "bird": "bird", "bird_climb": "bird", "bird_d
 
 
 class TrimFileError(ValueError):
-    """A trim-cycle file that cannot be read or does not describe a valid periodic orbit."""
+    """A trim-cycle file that cannot be read or does not describe a valid periodic orbit.
+
+    Attributes
+    ----------
+    path : str
+        The file.
+    reason : str
+        What is wrong with it.
+    """
+
+    def __init__(self, message, path=None, reason=None):
+        super().__init__(message)
+        self.path, self.reason = path, reason
+
+
+#: A trim file is an ``.npz`` (zip, no pickles) whose archive comment seals it: ``_SEAL`` and the
+#: SHA-256 (hex) of every byte before the comment, so any change of any byte — arrays, the JSON
+#: header, zip metadata, the comment itself — is detected before anything is decompressed.
+_SEAL = b"flapenv-trim sha256 "
+_SEAL_LEN = len(_SEAL) + 64
+_EOCD = 22  # bytes of the zip end-of-central-directory record without a comment
 
 
 def params_record(params) -> dict:
@@ -51,6 +73,27 @@ def params_record(params) -> dict:
 
 
 _ARRAYS = ("t", "x", "stm", "multipliers", "eigenvectors", "period")
+
+
+def _seal(npz: bytes) -> bytes:
+    # np.savez writes no archive comment: the file ends with the EOCD record, whose last two
+    # bytes are the comment length (covered by the digest like everything before the comment)
+    if npz[-_EOCD:-_EOCD + 4] != b"PK\x05\x06" or npz[-2:] != b"\0\0":
+        raise RuntimeError("unexpected zip layout from numpy.savez")
+    body = npz[:-2] + _SEAL_LEN.to_bytes(2, "little")
+    return body + _SEAL + hashlib.sha256(body).hexdigest().encode()
+
+
+def _seal_problem(data: bytes) -> Optional[str]:
+    """None if ``data`` is a sealed trim file whose digest matches, else what is wrong."""
+    if len(data) < _SEAL_LEN + _EOCD:
+        return f"truncated or not a trim file ({len(data)} bytes)"
+    if data[-_SEAL_LEN:-64] != _SEAL:
+        return ("no flapenv checksum seal at the end (truncated, damaged, or not written by "
+                "TrimCycle.save)")
+    if hashlib.sha256(data[:-_SEAL_LEN]).hexdigest().encode() != data[-64:]:
+        return "file checksum mismatch (the file was modified or corrupted)"
+    return None
 
 
 def array_checksum(arrays: dict) -> str:
@@ -123,30 +166,52 @@ class TrimCycle:
         return dict(t=self.t, x=self.x, stm=self.stm, multipliers=self.multipliers,
                     eigenvectors=self.eigenvectors, period=np.float64(self.period))
 
-    def save(self, path) -> Path:
-        """Write an ``.npz`` (no pickle) with a checksum of the arrays in its header."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
+    def to_bytes(self) -> bytes:
+        """The sealed ``.npz`` bytes of this cycle (what :meth:`save` writes)."""
         arrays = self._arrays()
         header = {"name": self.name, "inputs": self.inputs, "meta": self.meta,
                   "checksum": array_checksum(arrays)}
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, header=json.dumps(header), **arrays)
-        tmp.replace(path)  # atomic: a reader never sees half a file
+        buf = io.BytesIO()
+        np.savez_compressed(buf, header=dumps(header, indent=None), **arrays)
+        return _seal(buf.getvalue())
+
+    def save(self, path) -> Path:
+        """Write a sealed ``.npz`` (no pickle; a SHA-256 of the whole file in its zip comment,
+        a checksum of the arrays in its header) atomically: through a uniquely named temporary
+        file and a replace, so readers and concurrent writers never see a partial file."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, self.to_bytes())
         return path
 
     @classmethod
     def load(cls, path, *, regenerate: str = REGENERATE) -> "TrimCycle":
-        """Load and validate a trim file; every failure is a :class:`TrimFileError` naming the
-        file and how to regenerate it."""
+        """Load and validate a trim file; every failure (missing, unreadable, any corrupted byte,
+        inconsistent content) is a :class:`TrimFileError` naming the file, what is wrong and how
+        to regenerate it."""
         path = Path(path)
+        try:
+            data = path.read_bytes()  # one read: a concurrent replace gives the old or the new file
+        except FileNotFoundError:
+            raise _fail(path, "not found", regenerate) from None
+        except OSError as e:
+            raise _fail(path, f"unreadable ({type(e).__name__}: {e})", regenerate) from None
+        return cls.from_bytes(data, source=path, regenerate=regenerate)
+
+    @classmethod
+    def from_bytes(cls, data: bytes, *, source="<bytes>", regenerate: str = REGENERATE) -> "TrimCycle":
+        """:meth:`load` from the file's bytes (``source`` names them in errors)."""
 
         def fail(why):
-            return TrimFileError(f"trim file {path}: {why}; regenerate it with `{regenerate}`")
+            return _fail(source, why, regenerate)
 
+        problem = _seal_problem(bytes(data))
+        if problem:
+            raise fail(problem)
+        # sealed by TrimCycle.save, so only a hand-made file gets past here malformed: whatever
+        # numpy, zipfile or zlib raise on it is reported as a trim-file error
         try:
-            with np.load(path, allow_pickle=False) as d:
+            with np.load(io.BytesIO(data), allow_pickle=False) as d:
                 missing = [k for k in _ARRAYS + ("header",) if k not in d.files]
                 if missing:
                     raise fail(f"missing arrays {missing}")
@@ -154,21 +219,26 @@ class TrimCycle:
                 head = json.loads(str(d["header"]))
         except TrimFileError:
             raise
-        except FileNotFoundError:
-            raise fail("not found") from None
-        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as e:
+        except Exception as e:
             raise fail(f"unreadable ({type(e).__name__}: {e})") from None
         if not isinstance(head, dict) or not {"name", "inputs", "meta"} <= set(head):
             raise fail("header lacks name/inputs/meta")
         want = head.get("checksum")
         if want is None:
             raise fail("no checksum recorded")
-        if array_checksum(arrays) != want:
-            raise fail("checksum mismatch (the arrays were modified or corrupted)")
-        tc = cls(name=str(head["name"]), period=float(arrays["period"]), t=arrays["t"], x=arrays["x"],
-                 stm=arrays["stm"], inputs=dict(head["inputs"]), multipliers=arrays["multipliers"],
-                 eigenvectors=arrays["eigenvectors"], meta=dict(head["meta"]))
-        problem = tc.validate()
+        try:
+            if array_checksum(arrays) != want:
+                raise fail("checksum mismatch (the arrays were modified or corrupted)")
+            if not isinstance(head["inputs"], dict) or not isinstance(head["meta"], dict):
+                raise fail("header inputs/meta must be objects")
+            tc = cls(name=str(head["name"]), period=float(arrays["period"]), t=arrays["t"], x=arrays["x"],
+                     stm=arrays["stm"], inputs=dict(head["inputs"]), multipliers=arrays["multipliers"],
+                     eigenvectors=arrays["eigenvectors"], meta=dict(head["meta"]))
+            problem = tc.validate()
+        except TrimFileError:
+            raise
+        except Exception as e:
+            raise fail(f"invalid content ({type(e).__name__}: {e})") from None
         if problem:
             raise fail(problem)
         return tc
@@ -204,7 +274,9 @@ class TrimCycle:
         mu = np.sort_complex(np.linalg.eigvals(stm[-1]))
         if np.max(np.abs(mu - np.sort_complex(np.asarray(self.multipliers)))) > 1e-8 * max(1.0, np.abs(mu).max()):
             return "multipliers are not the eigenvalues of the recorded monodromy stm[-1]"
-        if not isinstance(self.inputs, dict) or not all(np.isfinite(float(v)) for v in self.inputs.values()):
+        if not isinstance(self.inputs, dict) or not all(
+                isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+                and np.isfinite(float(v)) for v in self.inputs.values()):
             return "inputs must be a dict of finite numbers"
         return None
 
@@ -222,6 +294,10 @@ class TrimCycle:
             raise ValueError(f"the shooting grid has {t.size - 1} nodes, not {n_nodes}")
         return cls(name, float(res.T), t.copy(), x.copy(), stm.copy(), dict(inputs),
                    fl.multipliers.copy(), fl.eigenvectors.copy(), m)
+
+
+def _fail(path, why, regenerate) -> TrimFileError:
+    return TrimFileError(f"trim file {path}: {why}; regenerate it with `{regenerate}`", str(path), why)
 
 
 def load_trim(name: str) -> TrimCycle:
