@@ -15,6 +15,7 @@ import dataclasses
 import functools
 import math
 import os
+import struct
 import subprocess
 import sys
 import textwrap
@@ -84,7 +85,8 @@ def _sections(data: bytes) -> dict:
         infos = sorted(z.infolist(), key=lambda i: i.header_offset)
         ends = [i.header_offset for i in infos[1:]] + [z.start_dir]
         for i, end in zip(infos, ends):
-            start = i.header_offset + 30 + len(i.filename.encode()) + len(i.extra)
+            n_name, n_extra = struct.unpack("<HH", data[i.header_offset + 26:i.header_offset + 30])
+            start = i.header_offset + 30 + n_name + n_extra  # the local extra field, not the directory's
             out[f"{i.filename} local header"] = (i.header_offset, start)
             out[f"{i.filename} data"] = (start, start + i.compress_size)
             if end > start + i.compress_size:
@@ -141,15 +143,18 @@ def _counting_solver(monkeypatch):
     return calls
 
 
-@pytest.mark.parametrize("damage", ["bit flip", "truncated", "garbage"])
+@pytest.mark.parametrize("damage", ["bit flip", "deflate block type", "truncated", "garbage"])
 def test_a_damaged_cache_entry_is_discarded_with_a_warning_and_re_solved(tmp_path, monkeypatch, damage):
     monkeypatch.setenv("FLAPENV_CACHE_DIR", str(tmp_path))
     calls = _counting_solver(monkeypatch)
     first = trim_for("hawkmoth", HEAVY_MOTH, verbose=False)
     (path,) = (cache_dir() / "trim").glob("hawkmoth-*.npz")
     data = path.read_bytes()
-    bad = {"bit flip": _flip(data, 8 * (len(data) // 2) + 3), "truncated": data[: len(data) // 3],
-           "garbage": np.random.default_rng(1).bytes(len(data))}[damage]
+    first_data = _sections(data)["header.npy data"][0]
+    reserved = bytearray(data)
+    reserved[first_data] |= 0b110  # BTYPE = 11 of the first deflate block: zlib refuses the stream
+    bad = {"bit flip": _flip(data, 8 * (len(data) // 2) + 3), "deflate block type": bytes(reserved),
+           "truncated": data[: len(data) // 3], "garbage": np.random.default_rng(1).bytes(len(data))}[damage]
     path.write_bytes(bad)
     with pytest.warns(TrimCacheWarning, match=path.name) as rec:
         env = gym.make(flapenv.HAWKMOTH_ID, params=HEAVY_MOTH)
@@ -203,7 +208,7 @@ def test_concurrent_writers_readers_and_solvers_never_see_a_partial_file(tmp_pat
     script.write_text(_RACE)
     go = tmp_path / "go"
     env = dict(os.environ, PYTHONPATH=str(ROOT), FLAPENV_CACHE_DIR=str(tmp_path / "cache"))
-    roles = [("writer", 40), ("writer", 40), ("reader", 150), ("reader", 150), ("solver", 3), ("solver", 3)]
+    roles = [("writer", 60), ("writer", 60), ("reader", 200), ("reader", 200), ("solver", 3), ("solver", 3)]
     procs = [subprocess.Popen([sys.executable, str(script), role, str(go), str(tmp_path / f"{k}.out"), str(n)],
                               env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for k, (role, n) in enumerate(roles)]
