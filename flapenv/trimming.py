@@ -60,7 +60,9 @@ NAMES = tuple(GRID_STEPS)
 #: success radius (0.5). 45.5° and 41.0° are +2.18° / −2.32° from level: the start lies 1.35 /
 #: 1.43 from the target (about 3 success radii, like the hawkmoth altitude task's 2 cm = 2.0),
 #: the mean climb rate is +0.12 / −0.11 m/s, and the offset uses 73 % / 77 % of the ±3° amplitude
-#: authority, so the level cycle's amplitude is inside the action range of the target.
+#: authority, so the level cycle's amplitude is inside the action range of the target. These
+#: amplitudes hold for the default parameters only: what defines the two cycles is their climb
+#: rate (:func:`target_climb_rate`), for which the amplitude is solved at other parameters.
 AMPLITUDE_CYCLES = {"bird_climb": 45.5, "bird_descend": 41.0}
 #: Largest accepted difference [m/s] between a solved climbing/descending cycle's mean climb rate
 #: and its target (the solve converges to ~1e-9 m/s).
@@ -154,7 +156,11 @@ def trim_key(name: str, params, inputs: Optional[dict] = None) -> dict:
 
 def mismatch(name, trim: TrimCycle, params, *, check_grid: bool = True) -> Optional[str]:
     """None if ``trim`` was solved for ``params`` (and, with ``check_grid``, on the environment
-    grid :data:`GRID_STEPS`), else a sentence saying what differs."""
+    grid :data:`GRID_STEPS`) and is the cycle ``name`` means, else a sentence saying what differs.
+
+    ``bird_climb`` / ``bird_descend`` must be at their amplitude :data:`AMPLITUDE_CYCLES` for the
+    default parameters (the shipped cycles) and climb at :func:`target_climb_rate` (within
+    :data:`CLIMB_RATE_TOL`, computed from the cycle's states) for any other parameters."""
     if trim.params is None:
         return "the cycle records no parameters"
     have = trim_key(name, trim.params, trim.inputs)
