@@ -13,7 +13,6 @@ and the climbing/descending targets of non-default parameters.
 
 import dataclasses
 import functools
-import math
 import os
 import struct
 import subprocess
