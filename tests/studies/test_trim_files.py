@@ -33,7 +33,7 @@ from flapenv.models.bird import BirdParams
 from flapenv.models.hawkmoth import HawkmothParams
 from flapenv.trimming import TrimCacheWarning, cache_dir, climb_rate, mismatch, target_climb_rate, trim_for
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: A cheap non-default solve: a 3 % heavier hawkmoth (one hover shooting, ~1 s).
 HEAVY_MOTH = dataclasses.replace(HawkmothParams(), m_b=0.00170)
 
