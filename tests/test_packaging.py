@@ -1,9 +1,13 @@
 """Packaging: the environments work without the training stack, and torch is not hard-pinned."""
 
+import os
 import subprocess
 import sys
 import tomllib
+import zipfile
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -89,3 +93,41 @@ def test_ci_runs_exactly_the_readme_quickstart():
         assert c in ci, c
     sweep = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["sweep"]
     assert any(d.startswith("ray[tune]") for d in sweep) and any(d.startswith("optuna") for d in sweep)
+
+
+@pytest.mark.slow
+def test_the_wheel_holds_everything_the_envs_need(tmp_path):
+    """``python -m build --wheel`` builds, and the wheel alone (no source tree on the path, no
+    extras) imports, registers every id, loads every shipped cycle and steps the hawkmoth (its
+    kernels compile from the wheel's sources: the bird's would only add compile time)."""
+    pytest.importorskip("build")
+    dist = tmp_path / "dist"
+    built = subprocess.run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", str(dist), str(ROOT)],
+                           capture_output=True, text=True)
+    assert built.returncode == 0, built.stdout[-2000:] + built.stderr[-2000:]
+    (wheel,) = dist.glob("flapenv-*.whl")
+    with zipfile.ZipFile(wheel) as z:
+        names = z.namelist()
+    assert {f"flapenv/data/{c}_trim.npz" for c in ("hawkmoth", "bird", "bird_climb", "bird_descend")} <= set(names)
+    assert not any(n.startswith("tests/") for n in names)
+    site = tmp_path / "site"
+    inst = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "--target", str(site), str(wheel)],
+                          capture_output=True, text=True)
+    assert inst.returncode == 0, inst.stderr[-2000:]
+    code = BLOCK + """
+import numpy as np, gymnasium as gym, flapenv
+assert flapenv.__file__.startswith(sys.argv[1]), flapenv.__file__
+assert len(flapenv.ENV_IDS) == len(flapenv.registry.TASKS)
+from flapenv.cycles import SHIPPED, load_trim
+for name in SHIPPED:
+    load_trim(name)
+e = gym.make(flapenv.HAWKMOTH_ID)
+e.reset(seed=0)
+obs, *_ = e.step(np.zeros(2, np.float32))
+assert np.all(np.isfinite(obs))
+print('ok')
+"""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["PYTHONPATH"] = str(site)
+    out = subprocess.run([sys.executable, "-c", code, str(site)], capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-3000:]
