@@ -82,6 +82,11 @@ def trim_key(name: str, params, inputs: Optional[dict] = None) -> dict:
     ``inputs["A_sx"]`` whatever ``params`` says.
     """
     rec = params_record(params) if not isinstance(params, dict) else json.loads(json.dumps(params))
+    # A field added to the parameters after a cycle was recorded enters at its default: a new
+    # field's default keeps the physics it was solved with (e.g. the hawkmoth's kappa_theta,
+    # kappa_D = 1 run the same generated arithmetic as before they existed).
+    for key, value in params_record(_default_params(name)).items():
+        rec.setdefault(key, value)
     if SHIPPED.get(name, name) == "bird" and inputs is not None:
         rec["gait"]["shoulder_z"]["amplitude"] = float(inputs["A_sx"])
     return rec

@@ -37,7 +37,8 @@ _HEADER = '''\
 # flake8: noqa
 """Generated straight-line kernels of the hawkmoth model (see ``_hawkmoth_codegen``).
 
-For each theta-row variant ``<row>`` in :data:`ROWS`:
+For each kernel variant ``<row>`` in :data:`ROWS` (the theta-rows with kappa_theta = kappa_D = 1
+substituted, then the same with both factors as parameters, suffix ``_kappa``):
 
 * ``kappa_<row>(*args)``: the constants K (tuple of floats) from the parameter values named in
   ``KAPPA_ARGS_<row>`` (``HawkmothParams._symbol_values``); ``N_K_<row>`` of them.
@@ -101,12 +102,15 @@ def _emit_kernel(name, outs, n_k, printer):
     return lines
 
 
-def _emit_tuple_kernel(name, outs, n_k, printer):
+def _emit_tuple_kernel(name, outs, n_k, printer, inline=True):
     """One @njit function returning the CSE'd ``outs`` as a tuple (scalars only: no buffer the
-    caller has to read back, so the RK4 loop keeps the entries in registers)."""
+    caller has to read back, so the RK4 loop keeps the entries in registers). ``inline``: inlined
+    into the RK4 loop (the κ = 1 variants); the κ variants are called, which keeps the loop's
+    compile time."""
     cses, reduced = hm._cse(outs)
     args = ", ".join(_ATOM_NAMES)
-    lines = ["", "", "@njit(inline=\"always\")", f"def {name}({args}, K):"]
+    deco = "@njit(inline=\"always\")" if inline else "@njit"
+    lines = ["", "", deco, f"def {name}({args}, K):"]
     lines += [f"    K{i} = K[{i}]" for i in range(n_k)]
     for sym, expr in cses:
         lines.append(f"    {printer.doprint(sym)} = {printer.doprint(expr)}")
@@ -132,21 +136,22 @@ def generate_kernel_source() -> str:
     """The text of :mod:`flapenv.models._hawkmoth_kernels` (takes a few seconds: sympy)."""
     kprint, sprint = _printers()
     n_vars = len(hm._JAC_VARS)
-    head = _HEADER.format(rows=hm.THETA_ROWS, deriv_vars=hm._JAC_VARS, n_full=12 * (n_vars + 1))
+    head = _HEADER.format(rows=hm.KERNEL_VARIANTS, deriv_vars=hm._JAC_VARS, n_full=12 * (n_vars + 1))
     lines = [head.rstrip("\n")]
-    for row in hm.THETA_ROWS:
+    for row in hm.KERNEL_VARIANTS:
         kern = hm._eom_kernel(row)
         if kern._deriv_vars != hm._JAC_VARS:
             raise RuntimeError("kernel derivative variables changed")
         n_k = len(kern._ks)
+        folded = kern.collected(kern._folded)
         lines += _emit_kappa(row, kern, sprint)
-        lines += _emit_kernel(f"values_{row}", kern.collected(kern._folded), n_k, kprint)
-        lines += _emit_tuple_kernel(f"mrhs_{row}", kern.collected(kern._folded), n_k, kprint)
+        lines += _emit_kernel(f"values_{row}", folded, n_k, kprint)
+        lines += _emit_tuple_kernel(f"mrhs_{row}", folded, n_k, kprint, inline=row in hm.THETA_ROWS)
         lines += _emit_kernel(f"full_{row}", kern.collected(kern.full_exprs()), n_k, kprint)
-    n_kmax = max(len(hm._eom_kernel(row)._ks) for row in hm.THETA_ROWS)
+    n_kmax = max(len(hm._eom_kernel(row)._ks) for row in hm.KERNEL_VARIANTS)
     lines += ["", "", f"N_K_MAX = {n_kmax}", "", "", "@njit",
               "def k_tuple(K):",
-              f'    """K (either row) as a tuple of N_K_MAX = {n_kmax} floats, zero-padded: a value the',
+              f'    """K (any variant) as a tuple of N_K_MAX = {n_kmax} floats, zero-padded: a value the',
               '    compiled loops pass around without reference counting."""',
               "    n = K.shape[0]"]
     lines += [f"    k{i} = K[{i}] if n > {i} else 0.0" for i in range(n_kmax)]

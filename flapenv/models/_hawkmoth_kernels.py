@@ -6,7 +6,8 @@
 # flake8: noqa
 """Generated straight-line kernels of the hawkmoth model (see ``_hawkmoth_codegen``).
 
-For each theta-row variant ``<row>`` in :data:`ROWS`:
+For each kernel variant ``<row>`` in :data:`ROWS` (the theta-rows with kappa_theta = kappa_D = 1
+substituted, then the same with both factors as parameters, suffix ``_kappa``):
 
 * ``kappa_<row>(*args)``: the constants K (tuple of floats) from the parameter values named in
   ``KAPPA_ARGS_<row>`` (``HawkmothParams._symbol_values``); ``N_K_<row>`` of them.
@@ -26,7 +27,7 @@ import math
 
 from ._jit import njit
 
-ROWS = ('paper', 'consistent')
+ROWS = ('paper', 'consistent', 'paper_kappa', 'consistent_kappa')
 DERIV_VARS = ('phi', 'theta', 'w', 'phi_dot', 'theta_dot', 'sigma')
 N_VALUES = 12
 N_FULL = 84
@@ -900,12 +901,910 @@ def full_consistent(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K, out):
     out[83] = cphi*x59 + x37*x60 + x47*x67 + x58 + x63
 
 
-N_K_MAX = 40
+KAPPA_ARGS_paper_kappa = ('C_La', 'D', 'I_01', 'I_02', 'I_03', 'I_11', 'I_12', 'I_13', 'I_21', 'I_22', 'I_31', 'I_x', 'I_y', 'I_yb', 'I_z', 'c_a', 'g', 'k', 'kap_D', 'kap_th', 'm_v', 'm_w', 'r_cg', 'rho', 's_My', 's_a')
+N_K_paper_kappa = 40
+
+
+def kappa_paper_kappa(C_La, D, I_01, I_02, I_03, I_11, I_12, I_13, I_21, I_22, I_31, I_x, I_y, I_yb, I_z, c_a, g, k, kap_D, kap_th, m_v, m_w, r_cg, rho, s_My, s_a):
+    """The 40 constants K of the "paper_kappa" kernels."""
+    return (
+        m_v,
+        -D*c_a*m_w,
+        -m_w*r_cg,
+        D*c_a*m_w,
+        -D*m_w*s_a,
+        I_x*s_a**2 + I_z*c_a**2,
+        -I_x*c_a*s_a + I_z*c_a*s_a,
+        0,
+        I_yb,
+        math.pi*I_11*c_a**2*k*rho + math.pi*I_11*k*rho*s_a**2 - 1/4*math.pi*I_12*c_a**2*rho - 1/4*math.pi*I_12*rho*s_a**2,
+        -1/2*C_La*I_21*c_a*rho*s_a,
+        (1/2)*C_La*I_21*c_a**2*rho + 2*D*c_a*m_w,
+        -1/2*C_La*I_11*c_a**2*rho*s_a**2 - 1/2*C_La*I_11*rho*s_a**4 - 1/2*C_La*I_11*rho*s_a**2,
+        (1/2)*C_La*I_11*c_a**3*rho*s_a + (1/2)*C_La*I_11*c_a*rho*s_a**3 + C_La*I_11*c_a*rho*s_a,
+        (1/2)*C_La*I_21*rho*s_a**2 + D*c_a*m_w,
+        -math.pi*I_11*c_a**2*k*rho - math.pi*I_11*k*rho*s_a**2 + (1/4)*math.pi*I_12*c_a**2*rho + (1/4)*math.pi*I_12*rho*s_a**2 + 2*m_w*r_cg,
+        -1/2*C_La*I_11*c_a**2*rho,
+        D*m_w*s_a,
+        g*m_v,
+        -math.pi*I_21*c_a**2*k*rho - math.pi*I_21*k*rho*s_a**2 + (1/4)*math.pi*I_22*c_a**2*rho + (1/4)*math.pi*I_22*rho*s_a**2 + I_x*c_a**2 - I_y + I_z*s_a**2,
+        -D*c_a*g*m_w,
+        (1/2)*C_La*I_31*c_a*rho*s_a,
+        (1/2)*C_La*I_21*c_a**2*rho*s_a**2 + (1/2)*C_La*I_21*rho*s_a**4 + (1/2)*C_La*I_21*rho*s_a**2,
+        -g*m_w*r_cg,
+        -1/2*C_La*I_31*kap_D*rho*s_a**2,
+        math.pi*I_21*c_a*k*kap_th*rho*s_a - math.pi*I_21*c_a*k*rho*s_a - 1/4*math.pi*I_22*c_a*kap_th*rho*s_a + (1/4)*math.pi*I_22*c_a*rho*s_a,
+        -1/2*C_La*I_31*c_a**2*kap_th*rho,
+        -math.pi*I_11*c_a**2*k*kap_th*rho - math.pi*I_11*k*rho*s_a**2 + (1/4)*math.pi*I_12*c_a**2*kap_th*rho + (1/4)*math.pi*I_12*rho*s_a**2,
+        math.pi*I_11*k**2*rho*s_My*s_a - math.pi*I_12*k*rho*s_My*s_a + (3/16)*math.pi*I_13*rho*s_My*s_a,
+        -1/2*C_La*I_21*c_a**3*kap_th*rho*s_a - 1/2*C_La*I_21*c_a*kap_th*rho*s_a**3 - 1/2*C_La*I_21*c_a*kap_th*rho*s_a,
+        -math.pi*I_11*c_a*k*kap_th*rho*s_a + math.pi*I_11*c_a*k*rho*s_a + (1/4)*math.pi*I_12*c_a*kap_th*rho*s_a - 1/4*math.pi*I_12*c_a*rho*s_a,
+        -1/2*C_La*I_21*c_a*k*rho*s_My + (3/8)*C_La*I_22*c_a*rho*s_My + math.pi*I_21*c_a**2*k*kap_th*rho + math.pi*I_21*k*rho*s_a**2 - 1/4*math.pi*I_22*c_a**2*kap_th*rho - 1/4*math.pi*I_22*rho*s_a**2,
+        (1/2)*C_La*I_21*c_a**2*kap_th*rho,
+        (1/2)*C_La*I_31*c_a*kap_th*rho*s_a,
+        -math.pi*I_01*c_a*k**2*rho*s_My + math.pi*I_02*c_a*k*rho*s_My - 3/16*math.pi*I_03*c_a*rho*s_My,
+        -1/2*C_La*I_11*c_a**2*k*rho*s_My*s_a - 1/2*C_La*I_11*k*rho*s_My*s_a**3 - 1/2*C_La*I_11*k*rho*s_My*s_a + (3/8)*C_La*I_12*c_a**2*rho*s_My*s_a + (3/8)*C_La*I_12*rho*s_My*s_a**3 + (3/8)*C_La*I_12*rho*s_My*s_a,
+        -math.pi*I_01*k**2*rho*s_My*s_a + math.pi*I_02*k*rho*s_My*s_a - 3/16*math.pi*I_03*rho*s_My*s_a,
+        math.pi*I_11*c_a*k**2*rho*s_My - math.pi*I_12*c_a*k*rho*s_My + (3/16)*math.pi*I_13*c_a*rho*s_My,
+        (1/2)*C_La*I_11*c_a*k*rho*s_My - 3/8*C_La*I_12*c_a*rho*s_My,
+        (1/2)*C_La*I_21*k*rho*s_My*s_a - 3/8*C_La*I_22*rho*s_My*s_a,
+    )
+
+
+@njit
+def values_paper_kappa(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K, out):
+    K0 = K[0]
+    K1 = K[1]
+    K2 = K[2]
+    K3 = K[3]
+    K4 = K[4]
+    K5 = K[5]
+    K6 = K[6]
+    K7 = K[7]
+    K8 = K[8]
+    K9 = K[9]
+    K10 = K[10]
+    K11 = K[11]
+    K12 = K[12]
+    K13 = K[13]
+    K14 = K[14]
+    K15 = K[15]
+    K16 = K[16]
+    K17 = K[17]
+    K18 = K[18]
+    K19 = K[19]
+    K20 = K[20]
+    K21 = K[21]
+    K22 = K[22]
+    K23 = K[23]
+    K24 = K[24]
+    K25 = K[25]
+    K26 = K[26]
+    K27 = K[27]
+    K28 = K[28]
+    K29 = K[29]
+    K30 = K[30]
+    K31 = K[31]
+    K32 = K[32]
+    K33 = K[33]
+    K34 = K[34]
+    K35 = K[35]
+    K36 = K[36]
+    K37 = K[37]
+    K38 = K[38]
+    K39 = K[39]
+    x0 = K2*sth
+    x1 = sig*sphi
+    x2 = sth*x1
+    x3 = K1*x2 + cphi*x0
+    x4 = cth*sphi
+    x5 = cphi*cth
+    x6 = K3*sig
+    x7 = phi_dot**2
+    x8 = K10*cth
+    x9 = sphi*x0
+    x10 = theta_dot**2
+    x11 = cphi**2
+    x12 = sth*x11
+    x13 = sphi*x12
+    x14 = cphi*sth
+    x15 = sphi*x14
+    x16 = phi_dot*theta_dot
+    x17 = phi_dot*w
+    x18 = sig*x17
+    x19 = sig*x7
+    x20 = sig*x16
+    x21 = sphi*x10
+    x22 = sphi*x16
+    x23 = theta_dot*w
+    x24 = sphi**2
+    out[0] = K0
+    out[1] = x3
+    out[2] = K2*x4 + K4*sth + x5*x6
+    out[3] = x3
+    out[4] = K5
+    out[5] = K6*x1
+    out[6] = K7
+    out[7] = K7
+    out[8] = K8
+    out[9] = K11*x20*x4 + K13*sth*x17*x5 + K14*x14*x19 + K18 + x10*x14*x6 + x10*(K17*cth + K9*x13 + x9) + x16*(K10*x15 + K15*x5) + x18*(K12*sth**2*x11 + K16*cth**2) + x7*(x8 + x9)
+    out[10] = K19*cphi*x21 + K20*x2 + K21*x22 + K22*x14*x18 + K23*x14 + K24*x19 + K9*x23*x5 + x17*x8
+    out[11] = K25*cphi*sig*x10*x24 + K28*x11*x21 + K31*cphi*x22 + K33*sphi*x7 + K39*cphi*x19 + sig*x23*(K30*cphi*x4 + K34*(cphi*cphi*cphi)*sth) + x17*(K29*x15 + K38*x5) + x18*(K32*x4 + K35*x12) + x20*(K26*x24 + K37*x11) + x23*(K27*x13 + K36*cth*x11)
+
+
+@njit
+def mrhs_paper_kappa(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K):
+    K0 = K[0]
+    K1 = K[1]
+    K2 = K[2]
+    K3 = K[3]
+    K4 = K[4]
+    K5 = K[5]
+    K6 = K[6]
+    K7 = K[7]
+    K8 = K[8]
+    K9 = K[9]
+    K10 = K[10]
+    K11 = K[11]
+    K12 = K[12]
+    K13 = K[13]
+    K14 = K[14]
+    K15 = K[15]
+    K16 = K[16]
+    K17 = K[17]
+    K18 = K[18]
+    K19 = K[19]
+    K20 = K[20]
+    K21 = K[21]
+    K22 = K[22]
+    K23 = K[23]
+    K24 = K[24]
+    K25 = K[25]
+    K26 = K[26]
+    K27 = K[27]
+    K28 = K[28]
+    K29 = K[29]
+    K30 = K[30]
+    K31 = K[31]
+    K32 = K[32]
+    K33 = K[33]
+    K34 = K[34]
+    K35 = K[35]
+    K36 = K[36]
+    K37 = K[37]
+    K38 = K[38]
+    K39 = K[39]
+    x0 = K2*sth
+    x1 = sig*sphi
+    x2 = sth*x1
+    x3 = K1*x2 + cphi*x0
+    x4 = cth*sphi
+    x5 = cphi*cth
+    x6 = K3*sig
+    x7 = phi_dot**2
+    x8 = K10*cth
+    x9 = sphi*x0
+    x10 = theta_dot**2
+    x11 = cphi**2
+    x12 = sth*x11
+    x13 = sphi*x12
+    x14 = cphi*sth
+    x15 = sphi*x14
+    x16 = phi_dot*theta_dot
+    x17 = phi_dot*w
+    x18 = sig*x17
+    x19 = sig*x7
+    x20 = sig*x16
+    x21 = sphi*x10
+    x22 = sphi*x16
+    x23 = theta_dot*w
+    x24 = sphi**2
+    return (
+        K0,
+        x3,
+        K2*x4 + K4*sth + x5*x6,
+        x3,
+        K5,
+        K6*x1,
+        K7,
+        K7,
+        K8,
+        K11*x20*x4 + K13*sth*x17*x5 + K14*x14*x19 + K18 + x10*x14*x6 + x10*(K17*cth + K9*x13 + x9) + x16*(K10*x15 + K15*x5) + x18*(K12*sth**2*x11 + K16*cth**2) + x7*(x8 + x9),
+        K19*cphi*x21 + K20*x2 + K21*x22 + K22*x14*x18 + K23*x14 + K24*x19 + K9*x23*x5 + x17*x8,
+        K25*cphi*sig*x10*x24 + K28*x11*x21 + K31*cphi*x22 + K33*sphi*x7 + K39*cphi*x19 + sig*x23*(K30*cphi*x4 + K34*(cphi*cphi*cphi)*sth) + x17*(K29*x15 + K38*x5) + x18*(K32*x4 + K35*x12) + x20*(K26*x24 + K37*x11) + x23*(K27*x13 + K36*cth*x11),
+    )
+
+
+@njit
+def full_paper_kappa(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K, out):
+    K0 = K[0]
+    K1 = K[1]
+    K2 = K[2]
+    K3 = K[3]
+    K4 = K[4]
+    K5 = K[5]
+    K6 = K[6]
+    K7 = K[7]
+    K8 = K[8]
+    K9 = K[9]
+    K10 = K[10]
+    K11 = K[11]
+    K12 = K[12]
+    K13 = K[13]
+    K14 = K[14]
+    K15 = K[15]
+    K16 = K[16]
+    K17 = K[17]
+    K18 = K[18]
+    K19 = K[19]
+    K20 = K[20]
+    K21 = K[21]
+    K22 = K[22]
+    K23 = K[23]
+    K24 = K[24]
+    K25 = K[25]
+    K26 = K[26]
+    K27 = K[27]
+    K28 = K[28]
+    K29 = K[29]
+    K30 = K[30]
+    K31 = K[31]
+    K32 = K[32]
+    K33 = K[33]
+    K34 = K[34]
+    K35 = K[35]
+    K36 = K[36]
+    K37 = K[37]
+    K38 = K[38]
+    K39 = K[39]
+    x0 = K2*sth
+    x1 = cphi*x0
+    x2 = sphi*sth
+    x3 = K1*x2
+    x4 = sig*x3 + x1
+    x5 = cth*sphi
+    x6 = K2*x5
+    x7 = cphi*cth
+    x8 = K3*x7
+    x9 = K6*sphi
+    x10 = phi_dot**2
+    x11 = K10*cth
+    x12 = sphi*x0
+    x13 = theta_dot**2
+    x14 = K17*cth
+    x15 = cphi**2
+    x16 = sth*x15
+    x17 = sphi*x16
+    x18 = K9*x17
+    x19 = K10*sth
+    x20 = cphi*sphi
+    x21 = K15*x7 + x19*x20
+    x22 = theta_dot*x21
+    x23 = cth**2
+    x24 = sth**2
+    x25 = K12*x15
+    x26 = K16*x23 + x24*x25
+    x27 = phi_dot*w
+    x28 = x26*x27
+    x29 = cphi*sig
+    x30 = sth*x29
+    x31 = K14*x10
+    x32 = K3*x30
+    x33 = phi_dot*theta_dot
+    x34 = sig*x5
+    x35 = K13*sth
+    x36 = x35*x7
+    x37 = K23*sth
+    x38 = K24*x10
+    x39 = K19*x20
+    x40 = K20*x2
+    x41 = K21*sphi
+    x42 = theta_dot*w
+    x43 = K9*x7
+    x44 = K22*x30
+    x45 = K33*x10
+    x46 = K29*sth
+    x47 = K38*x7 + x20*x46
+    x48 = phi_dot*x47
+    x49 = K27*x17 + K36*cth*x15
+    x50 = theta_dot*x49
+    x51 = sphi*x15
+    x52 = K28*x51
+    x53 = K39*x10
+    x54 = sphi**2
+    x55 = K26*x54 + K37*x15
+    x56 = x33*x55
+    x57 = K32*x5 + K35*x16
+    x58 = x27*x57
+    x59 = (cphi*cphi*cphi)
+    x60 = sth*x59
+    x61 = cphi*x5
+    x62 = K30*x61 + K34*x60
+    x63 = x42*x62
+    x64 = K25*x13
+    x65 = x29*x54
+    x66 = K31*x20
+    x67 = K1*x30 - x12
+    x68 = K2*x7
+    x69 = cphi*sth
+    x70 = K9*x69
+    x71 = 2*x54
+    x72 = sig*x31
+    x73 = sig*x13
+    x74 = sig*x33
+    x75 = K11*x74
+    x76 = sig*x27
+    x77 = K22*x76
+    x78 = cphi*x54
+    x79 = 2*K25
+    x80 = 2*x20
+    x81 = sphi*x69
+    x82 = sig*x42
+    x83 = K1*x34 + x68
+    x84 = x15*x5
+    x85 = K13*cphi
+    x86 = 2*cth*sth
+    x87 = phi_dot*sig
+    x88 = sig*theta_dot
+    x89 = 2*x12
+    x90 = sig*w
+    x91 = K11*x5
+    x92 = 2*phi_dot
+    x93 = 2*theta_dot
+    out[0] = K0
+    out[1] = x4
+    out[2] = K4*sth + sig*x8 + x6
+    out[3] = x4
+    out[4] = K5
+    out[5] = sig*x9
+    out[6] = K7
+    out[7] = K7
+    out[8] = K8
+    out[9] = K11*x33*x34 + K18 + phi_dot*x22 + sig*x28 + x10*(x11 + x12) + x13*x32 + x13*(x12 + x14 + x18) + x27*x36 + x30*x31
+    out[10] = cphi*x37 + sig*x38 + sig*x40 + x11*x27 + x13*x39 + x27*x44 + x33*x41 + x42*x43
+    out[11] = sig*x56 + sig*x58 + sig*x63 + sphi*x45 + w*x48 + w*x50 + x13*x52 + x29*x53 + x33*x66 + x64*x65
+    out[12] = 0.0
+    out[13] = x67
+    out[14] = -K3*x34 + x68
+    out[15] = x67
+    out[16] = 0.0
+    out[17] = K6*x29
+    out[18] = 0.0
+    out[19] = 0.0
+    out[20] = 0.0
+    out[21] = -2*K12*sphi*x24*x27*x29 - K3*x2*x73 + x1*x10 + x13*(K9*x60 + x1 - x70*x71) - x2*x72 - x27*x35*x5 + x33*(K10*sth*x15 - K15*x5 - x19*x54) + x7*x75
+    out[22] = K20*x30 + K21*cphi*x33 - K9*x42*x5 - sphi*x37 + x13*(K19*x15 - K19*x54) - x2*x77
+    out[23] = cphi*x45 - sig*sphi*x53 + x13*(K28*x59 - 2*K28*x78) + x27*(K29*sth*x15 - K38*x5 - x46*x54) + x33*(K31*x15 - K31*x54) + x42*(K27*sth*x59 - K27*x69*x71 - 2*K36*x61) + x73*(-K25*(sphi*sphi*sphi) + x51*x79) + x74*(K26*x80 - K37*x80) + x76*(K32*x7 - 2*K35*x81) + x82*(K30*cth*x15 - K30*cth*x54 - 3*K34*x17)
+    out[24] = 0.0
+    out[25] = x83
+    out[26] = K4*cth - x12 - x32
+    out[27] = x83
+    out[28] = 0.0
+    out[29] = 0.0
+    out[30] = 0.0
+    out[31] = 0.0
+    out[32] = 0.0
+    out[33] = x10*(K2*cth*sphi - x19) + x13*(-K17*sth + K9*x84 + x6) - x2*x75 + x27*(x23*x85 - x24*x85) + x33*(-K15*x69 + x11*x20) + x7*x72 + x73*x8 + x76*(-K16*x86 + x25*x86)
+    out[34] = K20*x34 + K23*x7 - x19*x27 - x42*x70 + x7*x77
+    out[35] = x27*(K29*x61 - K38*x69) + x42*(K27*x84 - K36*x16) + x76*(-K32*x2 + K35*cth*x15) + x82*(-K30*x81 + K34*cth*x59)
+    out[36] = 0.0
+    out[37] = 0.0
+    out[38] = 0.0
+    out[39] = 0.0
+    out[40] = 0.0
+    out[41] = 0.0
+    out[42] = 0.0
+    out[43] = 0.0
+    out[44] = 0.0
+    out[45] = phi_dot*x36 + x26*x87
+    out[46] = phi_dot*x11 + phi_dot*x44 + theta_dot*x43
+    out[47] = x48 + x50 + x57*x87 + x62*x88
+    out[48] = 0.0
+    out[49] = 0.0
+    out[50] = 0.0
+    out[51] = 0.0
+    out[52] = 0.0
+    out[53] = 0.0
+    out[54] = 0.0
+    out[55] = 0.0
+    out[56] = 0.0
+    out[57] = K14*x30*x92 + phi_dot*(2*x11 + x89) + w*x36 + x22 + x26*x90 + x88*x91
+    out[58] = 2*K24*x87 + theta_dot*x41 + w*x11 + w*x44
+    out[59] = K33*sphi*x92 + K39*x29*x92 + theta_dot*x66 + w*x47 + x55*x88 + x57*x90
+    out[60] = 0.0
+    out[61] = 0.0
+    out[62] = 0.0
+    out[63] = 0.0
+    out[64] = 0.0
+    out[65] = 0.0
+    out[66] = 0.0
+    out[67] = 0.0
+    out[68] = 0.0
+    out[69] = phi_dot*x21 + theta_dot*(2*x14 + 2*x18 + x89) + x32*x93 + x87*x91
+    out[70] = phi_dot*x41 + w*x43 + x39*x93
+    out[71] = phi_dot*x66 + theta_dot*x65*x79 + w*x49 + x52*x93 + x55*x87 + x62*x90
+    out[72] = 0.0
+    out[73] = x3
+    out[74] = x8
+    out[75] = x3
+    out[76] = 0.0
+    out[77] = x9
+    out[78] = 0.0
+    out[79] = 0.0
+    out[80] = 0.0
+    out[81] = K3*x13*x69 + x28 + x31*x69 + x33*x91
+    out[82] = K22*x27*x69 + x38 + x40
+    out[83] = cphi*x53 + x56 + x58 + x63 + x64*x78
+
+
+KAPPA_ARGS_consistent_kappa = ('C_La', 'D', 'I_01', 'I_02', 'I_03', 'I_11', 'I_12', 'I_13', 'I_21', 'I_22', 'I_31', 'I_x', 'I_y', 'I_yb', 'I_z', 'c_a', 'g', 'k', 'kap_D', 'kap_th', 'm_v', 'm_w', 'r_cg', 'rho', 's_My', 's_a')
+N_K_consistent_kappa = 43
+
+
+def kappa_consistent_kappa(C_La, D, I_01, I_02, I_03, I_11, I_12, I_13, I_21, I_22, I_31, I_x, I_y, I_yb, I_z, c_a, g, k, kap_D, kap_th, m_v, m_w, r_cg, rho, s_My, s_a):
+    """The 43 constants K of the "consistent_kappa" kernels."""
+    return (
+        m_v,
+        -D*c_a*m_w,
+        -m_w*r_cg,
+        D*c_a*m_w,
+        -D*m_w*s_a,
+        I_x*s_a**2 + I_z*c_a**2,
+        -I_x*c_a*s_a + I_z*c_a*s_a,
+        I_x*c_a**2 + I_z*s_a**2,
+        I_y,
+        I_yb,
+        math.pi*I_11*c_a**2*k*rho + math.pi*I_11*k*rho*s_a**2 - 1/4*math.pi*I_12*c_a**2*rho - 1/4*math.pi*I_12*rho*s_a**2,
+        -1/2*C_La*I_21*c_a*rho*s_a,
+        (1/2)*C_La*I_21*c_a**2*rho + 2*D*c_a*m_w,
+        -1/2*C_La*I_11*c_a**2*rho*s_a**2 - 1/2*C_La*I_11*rho*s_a**4 - 1/2*C_La*I_11*rho*s_a**2,
+        (1/2)*C_La*I_11*c_a**3*rho*s_a + (1/2)*C_La*I_11*c_a*rho*s_a**3 + C_La*I_11*c_a*rho*s_a,
+        (1/2)*C_La*I_21*rho*s_a**2 + D*c_a*m_w,
+        -math.pi*I_11*c_a**2*k*rho - math.pi*I_11*k*rho*s_a**2 + (1/4)*math.pi*I_12*c_a**2*rho + (1/4)*math.pi*I_12*rho*s_a**2 + 2*m_w*r_cg,
+        -1/2*C_La*I_11*c_a**2*rho,
+        D*m_w*s_a,
+        g*m_v,
+        -math.pi*I_21*c_a**2*k*rho - math.pi*I_21*k*rho*s_a**2 + (1/4)*math.pi*I_22*c_a**2*rho + (1/4)*math.pi*I_22*rho*s_a**2 + I_x*c_a**2 - I_y + I_z*s_a**2,
+        -D*c_a*g*m_w,
+        (1/2)*C_La*I_31*c_a*rho*s_a,
+        (1/2)*C_La*I_21*c_a**2*rho*s_a**2 + (1/2)*C_La*I_21*rho*s_a**4 + (1/2)*C_La*I_21*rho*s_a**2,
+        -g*m_w*r_cg,
+        -1/2*C_La*I_31*kap_D*rho*s_a**2,
+        math.pi*I_21*c_a*k*kap_th*rho*s_a - math.pi*I_21*c_a*k*rho*s_a - 1/4*math.pi*I_22*c_a*kap_th*rho*s_a + (1/4)*math.pi*I_22*c_a*rho*s_a,
+        -1/2*C_La*I_31*c_a**2*kap_th*rho,
+        -math.pi*I_11*c_a**2*k*kap_th*rho - math.pi*I_11*k*rho*s_a**2 + (1/4)*math.pi*I_12*c_a**2*kap_th*rho + (1/4)*math.pi*I_12*rho*s_a**2,
+        math.pi*I_11*k**2*rho*s_My*s_a - math.pi*I_12*k*rho*s_My*s_a + (3/16)*math.pi*I_13*rho*s_My*s_a,
+        -1/2*C_La*I_21*c_a**3*kap_th*rho*s_a - 1/2*C_La*I_21*c_a*kap_th*rho*s_a**3 - 1/2*C_La*I_21*c_a*kap_th*rho*s_a,
+        -math.pi*I_11*c_a*k*kap_th*rho*s_a + math.pi*I_11*c_a*k*rho*s_a + (1/4)*math.pi*I_12*c_a*kap_th*rho*s_a - 1/4*math.pi*I_12*c_a*rho*s_a,
+        -1/2*C_La*I_21*c_a*k*rho*s_My + (3/8)*C_La*I_22*c_a*rho*s_My + math.pi*I_21*c_a**2*k*kap_th*rho + math.pi*I_21*k*rho*s_a**2 - 1/4*math.pi*I_22*c_a**2*kap_th*rho - 1/4*math.pi*I_22*rho*s_a**2 - 2*I_x*c_a**2 + 2*I_y - 2*I_z*s_a**2,
+        (1/2)*C_La*I_21*c_a**2*kap_th*rho,
+        (1/2)*C_La*I_31*c_a*kap_th*rho*s_a,
+        -math.pi*I_01*c_a*k**2*rho*s_My + math.pi*I_02*c_a*k*rho*s_My - 3/16*math.pi*I_03*c_a*rho*s_My,
+        -1/2*C_La*I_11*c_a**2*k*rho*s_My*s_a - 1/2*C_La*I_11*k*rho*s_My*s_a**3 - 1/2*C_La*I_11*k*rho*s_My*s_a + (3/8)*C_La*I_12*c_a**2*rho*s_My*s_a + (3/8)*C_La*I_12*rho*s_My*s_a**3 + (3/8)*C_La*I_12*rho*s_My*s_a,
+        -math.pi*I_01*k**2*rho*s_My*s_a + math.pi*I_02*k*rho*s_My*s_a - 3/16*math.pi*I_03*rho*s_My*s_a,
+        math.pi*I_11*c_a*k**2*rho*s_My - math.pi*I_12*c_a*k*rho*s_My + (3/16)*math.pi*I_13*c_a*rho*s_My,
+        (1/2)*C_La*I_11*c_a*k*rho*s_My - 3/8*C_La*I_12*c_a*rho*s_My,
+        D*c_a*g*m_w,
+        (1/2)*C_La*I_21*k*rho*s_My*s_a - 3/8*C_La*I_22*rho*s_My*s_a + I_x*c_a*s_a - I_z*c_a*s_a,
+        -D*g*m_w*s_a,
+    )
+
+
+@njit
+def values_consistent_kappa(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K, out):
+    K0 = K[0]
+    K1 = K[1]
+    K2 = K[2]
+    K3 = K[3]
+    K4 = K[4]
+    K5 = K[5]
+    K6 = K[6]
+    K7 = K[7]
+    K8 = K[8]
+    K9 = K[9]
+    K10 = K[10]
+    K11 = K[11]
+    K12 = K[12]
+    K13 = K[13]
+    K14 = K[14]
+    K15 = K[15]
+    K16 = K[16]
+    K17 = K[17]
+    K18 = K[18]
+    K19 = K[19]
+    K20 = K[20]
+    K21 = K[21]
+    K22 = K[22]
+    K23 = K[23]
+    K24 = K[24]
+    K25 = K[25]
+    K26 = K[26]
+    K27 = K[27]
+    K28 = K[28]
+    K29 = K[29]
+    K30 = K[30]
+    K31 = K[31]
+    K32 = K[32]
+    K33 = K[33]
+    K34 = K[34]
+    K35 = K[35]
+    K36 = K[36]
+    K37 = K[37]
+    K38 = K[38]
+    K39 = K[39]
+    K40 = K[40]
+    K41 = K[41]
+    K42 = K[42]
+    x0 = K2*sth
+    x1 = sig*sphi
+    x2 = sth*x1
+    x3 = K1*x2 + cphi*x0
+    x4 = cth*sphi
+    x5 = cphi*cth
+    x6 = sig*x5
+    x7 = K2*x4 + K3*x6 + K4*sth
+    x8 = K6*x1
+    x9 = sphi**2
+    x10 = cphi**2
+    x11 = phi_dot**2
+    x12 = K11*cth
+    x13 = sphi*x0
+    x14 = theta_dot**2
+    x15 = sth*x10
+    x16 = sphi*x15
+    x17 = cphi*sth
+    x18 = sphi*x17
+    x19 = phi_dot*theta_dot
+    x20 = phi_dot*w
+    x21 = sig*x20
+    x22 = sig*x11
+    x23 = sig*x14
+    x24 = sig*x19
+    x25 = sphi*x14
+    x26 = sphi*x19
+    x27 = theta_dot*w
+    out[0] = K0
+    out[1] = x3
+    out[2] = x7
+    out[3] = x3
+    out[4] = K5
+    out[5] = x8
+    out[6] = x7
+    out[7] = x8
+    out[8] = K7*x9 + K8*x10 + K9
+    out[9] = K12*x24*x4 + K14*sth*x20*x5 + K15*x17*x22 + K19 + K3*x17*x23 + x11*(x12 + x13) + x14*(K10*x16 + K18*cth + x13) + x19*(K11*x18 + K16*x5) + x21*(K13*sth**2*x10 + K17*cth**2)
+    out[10] = K10*x27*x5 + K20*cphi*x25 + K21*x2 + K22*x26 + K23*x17*x21 + K24*x17 + K25*x22 + x12*x20
+    out[11] = K24*x4 + K26*cphi*x23*x9 + K29*x10*x25 + K32*cphi*x26 + K34*sphi*x11 + K40*x6 + K41*cphi*x22 + K42*sth + sig*x27*(K31*cphi*x4 + K35*(cphi*cphi*cphi)*sth) + x20*(K30*x18 + K39*x5) + x21*(K33*x4 + K36*x15) + x24*(K27*x9 + K38*x10) + x27*(K28*x16 + K37*cth*x10)
+
+
+@njit
+def mrhs_consistent_kappa(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K):
+    K0 = K[0]
+    K1 = K[1]
+    K2 = K[2]
+    K3 = K[3]
+    K4 = K[4]
+    K5 = K[5]
+    K6 = K[6]
+    K7 = K[7]
+    K8 = K[8]
+    K9 = K[9]
+    K10 = K[10]
+    K11 = K[11]
+    K12 = K[12]
+    K13 = K[13]
+    K14 = K[14]
+    K15 = K[15]
+    K16 = K[16]
+    K17 = K[17]
+    K18 = K[18]
+    K19 = K[19]
+    K20 = K[20]
+    K21 = K[21]
+    K22 = K[22]
+    K23 = K[23]
+    K24 = K[24]
+    K25 = K[25]
+    K26 = K[26]
+    K27 = K[27]
+    K28 = K[28]
+    K29 = K[29]
+    K30 = K[30]
+    K31 = K[31]
+    K32 = K[32]
+    K33 = K[33]
+    K34 = K[34]
+    K35 = K[35]
+    K36 = K[36]
+    K37 = K[37]
+    K38 = K[38]
+    K39 = K[39]
+    K40 = K[40]
+    K41 = K[41]
+    K42 = K[42]
+    x0 = K2*sth
+    x1 = sig*sphi
+    x2 = sth*x1
+    x3 = K1*x2 + cphi*x0
+    x4 = cth*sphi
+    x5 = cphi*cth
+    x6 = sig*x5
+    x7 = K2*x4 + K3*x6 + K4*sth
+    x8 = K6*x1
+    x9 = sphi**2
+    x10 = cphi**2
+    x11 = phi_dot**2
+    x12 = K11*cth
+    x13 = sphi*x0
+    x14 = theta_dot**2
+    x15 = sth*x10
+    x16 = sphi*x15
+    x17 = cphi*sth
+    x18 = sphi*x17
+    x19 = phi_dot*theta_dot
+    x20 = phi_dot*w
+    x21 = sig*x20
+    x22 = sig*x11
+    x23 = sig*x14
+    x24 = sig*x19
+    x25 = sphi*x14
+    x26 = sphi*x19
+    x27 = theta_dot*w
+    return (
+        K0,
+        x3,
+        x7,
+        x3,
+        K5,
+        x8,
+        x7,
+        x8,
+        K7*x9 + K8*x10 + K9,
+        K12*x24*x4 + K14*sth*x20*x5 + K15*x17*x22 + K19 + K3*x17*x23 + x11*(x12 + x13) + x14*(K10*x16 + K18*cth + x13) + x19*(K11*x18 + K16*x5) + x21*(K13*sth**2*x10 + K17*cth**2),
+        K10*x27*x5 + K20*cphi*x25 + K21*x2 + K22*x26 + K23*x17*x21 + K24*x17 + K25*x22 + x12*x20,
+        K24*x4 + K26*cphi*x23*x9 + K29*x10*x25 + K32*cphi*x26 + K34*sphi*x11 + K40*x6 + K41*cphi*x22 + K42*sth + sig*x27*(K31*cphi*x4 + K35*(cphi*cphi*cphi)*sth) + x20*(K30*x18 + K39*x5) + x21*(K33*x4 + K36*x15) + x24*(K27*x9 + K38*x10) + x27*(K28*x16 + K37*cth*x10),
+    )
+
+
+@njit
+def full_consistent_kappa(sphi, cphi, sth, cth, w, phi_dot, theta_dot, sig, K, out):
+    K0 = K[0]
+    K1 = K[1]
+    K2 = K[2]
+    K3 = K[3]
+    K4 = K[4]
+    K5 = K[5]
+    K6 = K[6]
+    K7 = K[7]
+    K8 = K[8]
+    K9 = K[9]
+    K10 = K[10]
+    K11 = K[11]
+    K12 = K[12]
+    K13 = K[13]
+    K14 = K[14]
+    K15 = K[15]
+    K16 = K[16]
+    K17 = K[17]
+    K18 = K[18]
+    K19 = K[19]
+    K20 = K[20]
+    K21 = K[21]
+    K22 = K[22]
+    K23 = K[23]
+    K24 = K[24]
+    K25 = K[25]
+    K26 = K[26]
+    K27 = K[27]
+    K28 = K[28]
+    K29 = K[29]
+    K30 = K[30]
+    K31 = K[31]
+    K32 = K[32]
+    K33 = K[33]
+    K34 = K[34]
+    K35 = K[35]
+    K36 = K[36]
+    K37 = K[37]
+    K38 = K[38]
+    K39 = K[39]
+    K40 = K[40]
+    K41 = K[41]
+    K42 = K[42]
+    x0 = K2*sth
+    x1 = cphi*x0
+    x2 = sphi*sth
+    x3 = K1*x2
+    x4 = sig*x3 + x1
+    x5 = cth*sphi
+    x6 = K2*x5
+    x7 = cphi*cth
+    x8 = K3*x7
+    x9 = K4*sth + sig*x8 + x6
+    x10 = K6*sphi
+    x11 = sig*x10
+    x12 = sphi**2
+    x13 = cphi**2
+    x14 = phi_dot**2
+    x15 = K11*cth
+    x16 = sphi*x0
+    x17 = theta_dot**2
+    x18 = K18*cth
+    x19 = sth*x13
+    x20 = sphi*x19
+    x21 = K10*x20
+    x22 = K11*sth
+    x23 = cphi*sphi
+    x24 = K16*x7 + x22*x23
+    x25 = theta_dot*x24
+    x26 = cth**2
+    x27 = sth**2
+    x28 = K13*x13
+    x29 = K17*x26 + x27*x28
+    x30 = phi_dot*w
+    x31 = x29*x30
+    x32 = cphi*sig
+    x33 = sth*x32
+    x34 = K15*x14
+    x35 = K3*x33
+    x36 = phi_dot*theta_dot
+    x37 = sig*x5
+    x38 = K14*sth
+    x39 = x38*x7
+    x40 = K24*sth
+    x41 = K25*x14
+    x42 = K20*x23
+    x43 = K21*x2
+    x44 = K22*sphi
+    x45 = theta_dot*w
+    x46 = K10*x7
+    x47 = K23*x33
+    x48 = K34*x14
+    x49 = K30*sth
+    x50 = K39*x7 + x23*x49
+    x51 = phi_dot*x50
+    x52 = K28*x20 + K37*cth*x13
+    x53 = theta_dot*x52
+    x54 = sphi*x13
+    x55 = K29*x54
+    x56 = K40*x7
+    x57 = K41*x14
+    x58 = K27*x12 + K38*x13
+    x59 = x36*x58
+    x60 = K33*x5 + K36*x19
+    x61 = x30*x60
+    x62 = (cphi*cphi*cphi)
+    x63 = sth*x62
+    x64 = cphi*x5
+    x65 = K31*x64 + K35*x63
+    x66 = x45*x65
+    x67 = K26*x17
+    x68 = x12*x32
+    x69 = K32*x23
+    x70 = K1*x33 - x16
+    x71 = K2*x7
+    x72 = -K3*x37 + x71
+    x73 = K6*x32
+    x74 = 2*x23
+    x75 = cphi*sth
+    x76 = K10*x75
+    x77 = 2*x12
+    x78 = sig*x34
+    x79 = sig*x17
+    x80 = sig*x36
+    x81 = K12*x80
+    x82 = sphi*x40
+    x83 = sig*x30
+    x84 = K23*x83
+    x85 = cphi*x12
+    x86 = K24*x7
+    x87 = 2*K26
+    x88 = sphi*x75
+    x89 = sig*x45
+    x90 = K1*x37 + x71
+    x91 = K4*cth - x16 - x35
+    x92 = x13*x5
+    x93 = K14*cphi
+    x94 = 2*cth*sth
+    x95 = phi_dot*sig
+    x96 = sig*theta_dot
+    x97 = 2*x16
+    x98 = sig*w
+    x99 = K12*x5
+    x100 = 2*phi_dot
+    x101 = 2*theta_dot
+    out[0] = K0
+    out[1] = x4
+    out[2] = x9
+    out[3] = x4
+    out[4] = K5
+    out[5] = x11
+    out[6] = x9
+    out[7] = x11
+    out[8] = K7*x12 + K8*x13 + K9
+    out[9] = K12*x36*x37 + K19 + phi_dot*x25 + sig*x31 + x14*(x15 + x16) + x17*x35 + x17*(x16 + x18 + x21) + x30*x39 + x33*x34
+    out[10] = cphi*x40 + sig*x41 + sig*x43 + x15*x30 + x17*x42 + x30*x47 + x36*x44 + x45*x46
+    out[11] = K24*x5 + K42*sth + sig*x56 + sig*x59 + sig*x61 + sig*x66 + sphi*x48 + w*x51 + w*x53 + x17*x55 + x32*x57 + x36*x69 + x67*x68
+    out[12] = 0.0
+    out[13] = x70
+    out[14] = x72
+    out[15] = x70
+    out[16] = 0.0
+    out[17] = x73
+    out[18] = x72
+    out[19] = x73
+    out[20] = K7*x74 - K8*x74
+    out[21] = -2*K13*sphi*x27*x30*x32 - K3*x2*x79 + x1*x14 + x17*(K10*x63 + x1 - x76*x77) - x2*x78 - x30*x38*x5 + x36*(K11*sth*x13 - K16*x5 - x12*x22) + x7*x81
+    out[22] = -K10*x45*x5 + K21*cphi*sig*sth + K22*cphi*phi_dot*theta_dot + x17*(-K20*x12 + K20*x13) - x2*x84 - x82
+    out[23] = -K40*x37 + cphi*x48 - sig*sphi*x57 + x17*(K29*x62 - 2*K29*x85) + x30*(K30*sth*x13 - K39*x5 - x12*x49) + x36*(-K32*x12 + K32*x13) + x45*(K28*sth*x62 - K28*x75*x77 - 2*K37*x64) + x79*(-K26*(sphi*sphi*sphi) + x54*x87) + x80*(K27*x74 - K38*x74) + x83*(K33*x7 - 2*K36*x88) + x86 + x89*(-K31*cth*x12 + K31*cth*x13 - 3*K35*x20)
+    out[24] = 0.0
+    out[25] = x90
+    out[26] = x91
+    out[27] = x90
+    out[28] = 0.0
+    out[29] = 0.0
+    out[30] = x91
+    out[31] = 0.0
+    out[32] = 0.0
+    out[33] = x14*(K2*cth*sphi - x22) + x17*(K10*x92 - K18*sth + x6) - x2*x81 + x30*(x26*x93 - x27*x93) + x36*(-K16*x75 + x15*x23) + x7*x78 + x79*x8 + x83*(-K17*x94 + x28*x94)
+    out[34] = K21*x37 - x22*x30 - x45*x76 + x7*x84 + x86
+    out[35] = -K40*x33 + K42*cth + x30*(K30*x64 - K39*x75) + x45*(K28*x92 - K37*x19) - x82 + x83*(-K33*x2 + K36*cth*x13) + x89*(-K31*x88 + K35*cth*x62)
+    out[36] = 0.0
+    out[37] = 0.0
+    out[38] = 0.0
+    out[39] = 0.0
+    out[40] = 0.0
+    out[41] = 0.0
+    out[42] = 0.0
+    out[43] = 0.0
+    out[44] = 0.0
+    out[45] = phi_dot*x39 + x29*x95
+    out[46] = phi_dot*x15 + phi_dot*x47 + theta_dot*x46
+    out[47] = x51 + x53 + x60*x95 + x65*x96
+    out[48] = 0.0
+    out[49] = 0.0
+    out[50] = 0.0
+    out[51] = 0.0
+    out[52] = 0.0
+    out[53] = 0.0
+    out[54] = 0.0
+    out[55] = 0.0
+    out[56] = 0.0
+    out[57] = K15*x100*x33 + phi_dot*(2*x15 + x97) + w*x39 + x25 + x29*x98 + x96*x99
+    out[58] = 2*K25*x95 + theta_dot*x44 + w*x15 + w*x47
+    out[59] = K34*sphi*x100 + K41*x100*x32 + theta_dot*x69 + w*x50 + x58*x96 + x60*x98
+    out[60] = 0.0
+    out[61] = 0.0
+    out[62] = 0.0
+    out[63] = 0.0
+    out[64] = 0.0
+    out[65] = 0.0
+    out[66] = 0.0
+    out[67] = 0.0
+    out[68] = 0.0
+    out[69] = phi_dot*x24 + theta_dot*(2*x18 + 2*x21 + x97) + x101*x35 + x95*x99
+    out[70] = phi_dot*x44 + w*x46 + x101*x42
+    out[71] = phi_dot*x69 + theta_dot*x68*x87 + w*x52 + x101*x55 + x58*x95 + x65*x98
+    out[72] = 0.0
+    out[73] = x3
+    out[74] = x8
+    out[75] = x3
+    out[76] = 0.0
+    out[77] = x10
+    out[78] = x8
+    out[79] = x10
+    out[80] = 0.0
+    out[81] = K3*x17*x75 + x31 + x34*x75 + x36*x99
+    out[82] = K23*x30*x75 + x41 + x43
+    out[83] = cphi*x57 + x56 + x59 + x61 + x66 + x67*x85
+
+
+N_K_MAX = 43
 
 
 @njit
 def k_tuple(K):
-    """K (either row) as a tuple of N_K_MAX = 40 floats, zero-padded: a value the
+    """K (any variant) as a tuple of N_K_MAX = 43 floats, zero-padded: a value the
     compiled loops pass around without reference counting."""
     n = K.shape[0]
     k0 = K[0] if n > 0 else 0.0
@@ -948,4 +1847,7 @@ def k_tuple(K):
     k37 = K[37] if n > 37 else 0.0
     k38 = K[38] if n > 38 else 0.0
     k39 = K[39] if n > 39 else 0.0
-    return (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13, k14, k15, k16, k17, k18, k19, k20, k21, k22, k23, k24, k25, k26, k27, k28, k29, k30, k31, k32, k33, k34, k35, k36, k37, k38, k39)
+    k40 = K[40] if n > 40 else 0.0
+    k41 = K[41] if n > 41 else 0.0
+    k42 = K[42] if n > 42 else 0.0
+    return (k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13, k14, k15, k16, k17, k18, k19, k20, k21, k22, k23, k24, k25, k26, k27, k28, k29, k30, k31, k32, k33, k34, k35, k36, k37, k38, k39, k40, k41, k42)

@@ -10,7 +10,8 @@ atan, pow: libm here, numpy's own loops there).
 Calling convention (all arrays float64, C-contiguous; the Python wrappers in
 :mod:`flapenv.models.hawkmoth` prepare them):
 
-* ``row``: 0 = "paper", 1 = "consistent" θ-row; ``mode``: 0 = smooth sign h(φ̇), 1 = exact
+* ``row``: the kernel variant (index in :data:`flapenv.models.hawkmoth.KERNEL_VARIANTS`): 0 =
+  "paper", 1 = "consistent" θ-row (κ_θ = κ_D = 1), 2, 3 the same with κ_θ, κ_D; ``mode``: 0 = smooth sign h(φ̇), 1 = exact
   sign, 2 = σ frozen at ``IN[i, 6]`` (dσ/dφ̇ = 0).
 * ``C``: ``[m_b, m_b g, I_yb, ω, n, β_b]`` (:data:`C_LAYOUT`); ``K``: the generated constants.
 * Every function is ``njit`` through :mod:`flapenv.models._jit` (on-disk cache where writable,
@@ -64,11 +65,21 @@ def _kernel(row, full, x, wg, sig, beta_b, K, buf):
             gen.full_paper(sphi, cphi, sth, cth, w, x[4], x[5], sig, K, buf)
         else:
             gen.values_paper(sphi, cphi, sth, cth, w, x[4], x[5], sig, K, buf)
-    else:
+    elif row == 1:
         if full:
             gen.full_consistent(sphi, cphi, sth, cth, w, x[4], x[5], sig, K, buf)
         else:
             gen.values_consistent(sphi, cphi, sth, cth, w, x[4], x[5], sig, K, buf)
+    elif row == 2:
+        if full:
+            gen.full_paper_kappa(sphi, cphi, sth, cth, w, x[4], x[5], sig, K, buf)
+        else:
+            gen.values_paper_kappa(sphi, cphi, sth, cth, w, x[4], x[5], sig, K, buf)
+    else:
+        if full:
+            gen.full_consistent_kappa(sphi, cphi, sth, cth, w, x[4], x[5], sig, K, buf)
+        else:
+            gen.values_consistent_kappa(sphi, cphi, sth, cth, w, x[4], x[5], sig, K, buf)
 
 
 @njit
@@ -103,8 +114,12 @@ def _field_trig(row, mode, x, sphi, cphi, sth, cth, tau, wg, dm, dI, sig_fixed, 
     w = x[3] - wg
     if row == 0:
         gen.values_paper(sphi, cphi, sth, cth, w, x[4], x[5], sig, K, buf)
-    else:
+    elif row == 1:
         gen.values_consistent(sphi, cphi, sth, cth, w, x[4], x[5], sig, K, buf)
+    elif row == 2:
+        gen.values_paper_kappa(sphi, cphi, sth, cth, w, x[4], x[5], sig, K, buf)
+    else:
+        gen.values_consistent_kappa(sphi, cphi, sth, cth, w, x[4], x[5], sig, K, buf)
     m = _minv(buf, dm, dI, C)
     v0 = buf[9] + dm * C[1]
     v1 = buf[10] + tau
@@ -276,8 +291,12 @@ def _acc(row, mode, x1, x2, x3, x4, x5, sphi, cphi, sth, cth, tau, wg, dmc0, dic
     w = x3 - wg
     if row == 0:
         M = gen.mrhs_paper(sphi, cphi, sth, cth, w, x4, x5, sig, K)
-    else:
+    elif row == 1:
         M = gen.mrhs_consistent(sphi, cphi, sth, cth, w, x4, x5, sig, K)
+    elif row == 2:
+        M = gen.mrhs_paper_kappa(sphi, cphi, sth, cth, w, x4, x5, sig, K)
+    else:
+        M = gen.mrhs_consistent_kappa(sphi, cphi, sth, cth, w, x4, x5, sig, K)
     m = _inv3(M[0] + dmc0, M[1], M[2], M[3], M[4], M[5], M[6], M[7], M[8] + dic2)
     v0 = M[9] + dmc1
     v1 = M[10] + tau

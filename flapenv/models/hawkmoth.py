@@ -98,6 +98,7 @@ __all__ = [
     "HawkmothFlier",
     "STATE_NAMES",
     "THETA_ROWS",
+    "KERNEL_VARIANTS",
     "SIGN_MODES",
     "C_BAR_PAPER",
     "torque",
@@ -127,6 +128,10 @@ __all__ = [
 #: State components, in order.
 STATE_NAMES = ("z", "phi", "theta", "w", "phi_dot", "theta_dot")
 THETA_ROWS = ("paper", "consistent")
+#: Generated kernel variants: the two θ-rows with κ_θ = κ_D = 1 substituted before code
+#: generation (the physical model: every default computation runs exactly this arithmetic),
+#: and the same rows with κ_θ, κ_D kept as parameters (used only when one of them is not 1).
+KERNEL_VARIANTS = THETA_ROWS + tuple(f"{row}_kappa" for row in THETA_ROWS)
 SIGN_MODES = ("smooth", "exact")
 AR_CONVENTIONS = ("semi", "full")
 #: The paper's rounded mean chord (App. D) [m]; not used: c̄ = S/R instead (spec §5.1 [CHOICE]).
@@ -220,6 +225,20 @@ class HawkmothParams:
         Sign of the pitching moment about y_w (spec §4.4). Default −1 (physical).
     sign_mode : {"smooth", "exact"}
         σ = h(φ̇) or σ = sign(φ̇) (spec §7.3). Default "smooth".
+    kappa_theta : float
+        Factor κ_θ on the M_x term of the pitch generalised force,
+        Q_θ = −κ_θ M_x cos η sin φ + M_y cos φ − M_z sin η sin φ [-], finite, >= 0.
+        [CHOICE] 1, the physical value: virtual power gives Q_θ = M · ∂ω/∂θ̇ with each load
+        counted once. κ_θ = 2 counts the lift's rolling moment M_x (its moment about the body's
+        centre of mass through the stroke) twice; it is one of the six settings with which the
+        paper's printed numbers are reproduced (:meth:`paper_as_printed`), not a physical model.
+    kappa_D : float
+        Factor κ_D on the translational part of the flap drag in the flapping generalised force,
+        Q_φ = (κ_D M_x⁽⁰⁾ + M_x − M_x⁽⁰⁾) sin η − M_z cos η with
+        M_x⁽⁰⁾ = −½ ρ C_Lα I31 sin η φ̇|φ̇| (M_x at w = θ̇ = 0) [-], finite, >= 0.
+        [CHOICE] 1, the physical value (the same virtual power, the drag torque of the normal
+        force at full size). κ_D = 1/8 cuts that drag torque to an eighth: the other non-physical
+        setting of :meth:`paper_as_printed`.
     """
 
     # --- paper, Appendix D ---
@@ -246,6 +265,9 @@ class HawkmothParams:
     theta_row: str = "paper"  # spec §3.6
     sign_My: int = -1  # spec §4.4
     sign_mode: str = "smooth"  # spec §7.3
+    # --- non-physical factors (1 = physical) for reproducing the paper's printed numbers ---
+    kappa_theta: float = 1.0  # -, [CHOICE] 1 (virtual power); paper_as_printed(): 2
+    kappa_D: float = 1.0  # -, [CHOICE] 1 (virtual power); paper_as_printed(): 1/8
 
     def __post_init__(self):
         for name in ("R", "S", "f_hz", "m_b", "I_yb", "a0"):
@@ -261,6 +283,8 @@ class HawkmothParams:
         _real(self, "g", lo=0.0, lo_open=False)
         _real(self, "beta_b", -_BETA_MAX, _BETA_MAX)
         _real(self, "n_smooth", lo=0.0, allow_none=True)
+        _real(self, "kappa_theta", lo=0.0, lo_open=False)
+        _real(self, "kappa_D", lo=0.0, lo_open=False)
         _choice(self, "theta_row", THETA_ROWS)
         _choice(self, "sign_mode", SIGN_MODES)
         _choice(self, "ar_convention", AR_CONVENTIONS)
@@ -442,23 +466,50 @@ class HawkmothParams:
             "I_x": self.I_x, "I_y": self.I_y, "I_z": self.I_z, "I_yb": self.I_yb,
             "g": self.g, "s_a": math.sin(a), "c_a": math.cos(a), "beta_b": self.beta_b,
             "rho": self.rho, "C_La": self.C_La, "k": self.k_hinge, "s_My": float(self.sign_My),
+            "kap_th": self.kappa_theta, "kap_D": self.kappa_D,
         }
         for m in range(4):
             for n in range(1, 4):
                 vals[f"I_{m}{n}"] = self.I_mn(m, n)
         return vals
 
+    @property
+    def kernel_variant(self) -> str:
+        """Name of the generated kernel variant (:data:`KERNEL_VARIANTS`): the θ-row, with
+        suffix ``_kappa`` only when κ_θ or κ_D differs from 1."""
+        physical = self.kappa_theta == 1.0 and self.kappa_D == 1.0
+        return self.theta_row if physical else f"{self.theta_row}_kappa"
+
+    @classmethod
+    def paper_as_printed(cls, **changes) -> "HawkmothParams":
+        """The parameter set with which the paper's printed averaged matrix (eq. 26) and shooting
+        results are reproduced (``docs/reproduction.md``, "The paper's printed numbers").
+
+        Six settings, changed together: ``sign_My = +1`` (the paper's Appendix B);
+        ``k = 0.44 c̄`` (hinge line at 56 % chord); ``d_hat = 0`` (wing centre of mass on the
+        hinge line); ``wing_mass_fraction = 0.057`` (5.7 % of m_b for the pair); and the two
+        non-physical factors ``kappa_theta = 2`` and ``kappa_D = 1/8``. ``changes`` override
+        fields (e.g. ``theta_row``), as in :func:`dataclasses.replace`.
+        """
+        c_bar = cls.S / cls.R  # the class defaults' c̄ = S / R (spec §5.1)
+        base = dict(sign_My=1, k=0.44 * c_bar, d_hat=0.0, wing_mass_fraction=0.057,
+                    kappa_theta=2.0, kappa_D=0.125)
+        base.update(changes)
+        return cls(**base)
+
     @functools.cached_property
     def _kernel_data(self):
-        """(θ-row index, sign-mode index, K, C) for the compiled kernels: K the generated
-        constants (``_hawkmoth_kernels.kappa_<row>``), C = [m_b, m_b g, I_yb, ω, n, β_b]."""
+        """(kernel-variant index, sign-mode index, K, C) for the compiled kernels: K the
+        generated constants (``_hawkmoth_kernels.kappa_<variant>``), C = [m_b, m_b g, I_yb, ω,
+        n, β_b]."""
         from . import _hawkmoth_kernels as gen
 
+        var = self.kernel_variant
         vals = self._symbol_values
-        args = [vals[n] for n in getattr(gen, f"KAPPA_ARGS_{self.theta_row}")]
-        K = np.array([float(v) for v in getattr(gen, f"kappa_{self.theta_row}")(*args)])
+        args = [vals[n] for n in getattr(gen, f"KAPPA_ARGS_{var}")]
+        K = np.array([float(v) for v in getattr(gen, f"kappa_{var}")(*args)])
         C = np.array([self.m_b, self.m_b * self.g, self.I_yb, self.omega, self.n, self.beta_b])
-        return THETA_ROWS.index(self.theta_row), SIGN_MODES.index(self.sign_mode), K, C
+        return KERNEL_VARIANTS.index(var), SIGN_MODES.index(self.sign_mode), K, C
 
 
 def _params(p) -> HawkmothParams:
@@ -490,7 +541,8 @@ class SymbolicDerivation:
         Stroke sign σ (cos η = σ cos α_m).
     params : dict
         Parameter symbols by name (names of ``HawkmothParams._symbol_values``): m_v, m_w, D, r_cg,
-        I_x, I_y, I_z, I_yb, g, s_a, c_a (sin, cos α_m), beta_b, rho, C_La, k, s_My, I_mn.
+        I_x, I_y, I_z, I_yb, g, s_a, c_a (sin, cos α_m), beta_b, rho, C_La, k, s_My, kap_th,
+        kap_D (the factors κ_θ, κ_D of :class:`HawkmothParams`), I_mn.
     omega_w : Matrix
         Wing angular velocity, wing components.
     rho_z : Expr
@@ -515,7 +567,7 @@ class SymbolicDerivation:
         acc = sp.symbols("z_ddot phi_ddot theta_ddot", real=True)
         sigma, eta = sp.symbols("sigma eta", real=True)
         r, c = sp.symbols("r c", positive=True)
-        names = "m_v m_w D r_cg I_x I_y I_z I_yb g s_a c_a beta_b rho C_La k s_My"
+        names = "m_v m_w D r_cg I_x I_y I_z I_yb g s_a c_a beta_b rho C_La k s_My kap_th kap_D"
         P = {s.name: s for s in sp.symbols(names, real=True)}
         for m in range(4):
             for n in range(1, 4):
@@ -594,8 +646,18 @@ class SymbolicDerivation:
         self.loads = loads
         F = sp.Matrix([loads["F_x"], 0, loads["F_z"]])
         Mm = sp.Matrix([loads["M_x"], loads["M_y"], loads["M_z"]])
+        # The moment each generalised force sees: the loads themselves, except for the
+        # non-physical factors kappa_theta (on M_x in Q_theta) and kappa_D (on the translational
+        # flap drag M_x0 = -1/2 rho C_La I_31 s_a phi_dot |phi_dot| in Q_phi), both 1 physically.
+        Mx0 = -rho * CLa * P["I_31"] * s_a * sigma * phid**2 / 2
+        self.M_x0 = Mx0
+        M_seen = {
+            w: Mm,
+            phid: sp.Matrix([loads["M_x"] + (P["kap_D"] - 1) * Mx0, loads["M_y"], loads["M_z"]]),
+            thd: sp.Matrix([P["kap_th"] * loads["M_x"], loads["M_y"], loads["M_z"]]),
+        }
         # Virtual power: Q_j = F . dv_hinge/dv_j + M . domega/dv_j.
-        self.Q_aero = sp.Matrix([red(F.dot(sp.diff(V_h, vi)) + Mm.dot(sp.diff(om, vi))) for vi in v])
+        self.Q_aero = sp.Matrix([red(F.dot(sp.diff(V_h, vi)) + M_seen[vi].dot(sp.diff(om, vi))) for vi in v])
         # Flap torque per unit tau: -k_s on the wing, +k_s on the body (body omega = theta_dot j_s).
         k_s_w = (C_ws * sp.Matrix([0, 0, 1])).xreplace(eta_sub)
         om_b_s = sp.Matrix([0, thd, 0])
@@ -753,18 +815,36 @@ _M_IDX = [(i, j) for i in range(3) for j in range(3)]
 _JAC_VARS = ("phi", "theta", "w", "phi_dot", "theta_dot", "sigma")
 
 
-@functools.lru_cache(maxsize=None)
-def _eom_kernel(theta_row: str) -> _FastKernel:
-    """Kernel of [M_ij (9, row-major), rhs_i (3)]; ``full`` adds their derivatives w.r.t.
-    (φ, θ, w, φ̇, θ̇, σ) in blocks of 12 in that order."""
-    M, rhs = symbolic_derivation().variant(theta_row)
-    return _FastKernel([M[i, j] for i, j in _M_IDX] + list(rhs), deriv_vars=_JAC_VARS)
+def _physical_kappa(exprs):
+    """``exprs`` with κ_θ = κ_D = 1 substituted (the kernels of the physical model: the
+    expressions, and so the generated arithmetic, of a derivation without the factors)."""
+    P = symbolic_derivation().params
+    one = {P["kap_th"]: 1, P["kap_D"]: 1}
+    return [symbolic_derivation().sp.sympify(e).xreplace(one) for e in exprs]
 
 
 @functools.lru_cache(maxsize=None)
-def _qaero_kernel() -> _FastKernel:
-    """Kernel of Q_aero (3); ``full`` adds its derivatives w.r.t. (θ, w, θ̇)."""
-    return _FastKernel(list(symbolic_derivation().Q_aero), deriv_vars=("theta", "w", "theta_dot"))
+def _eom_kernel(variant: str) -> _FastKernel:
+    """Kernel of [M_ij (9, row-major), rhs_i (3)] of a :data:`KERNEL_VARIANTS` member (a θ-row
+    name is the κ = 1 variant); ``full`` adds their derivatives w.r.t. (φ, θ, w, φ̇, θ̇, σ) in
+    blocks of 12 in that order."""
+    if variant not in KERNEL_VARIANTS:
+        raise ValueError(f"variant must be one of {KERNEL_VARIANTS}, got {variant!r}")
+    M, rhs = symbolic_derivation().variant(variant.removesuffix("_kappa"))
+    exprs = [M[i, j] for i, j in _M_IDX] + list(rhs)
+    if not variant.endswith("_kappa"):
+        exprs = _physical_kappa(exprs)
+    return _FastKernel(exprs, deriv_vars=_JAC_VARS)
+
+
+@functools.lru_cache(maxsize=None)
+def _qaero_kernel(kappa: bool = False) -> _FastKernel:
+    """Kernel of Q_aero (3); ``full`` adds its derivatives w.r.t. (θ, w, θ̇). ``kappa``: keep
+    κ_θ, κ_D as parameters (else substituted by 1)."""
+    exprs = list(symbolic_derivation().Q_aero)
+    if not kappa:
+        exprs = _physical_kappa(exprs)
+    return _FastKernel(exprs, deriv_vars=("theta", "w", "theta_dot"))
 
 
 def _lambdify_with_params(exprs, extra_args=()):
@@ -1006,7 +1086,7 @@ def eom_terms(p, sphi, cphi, sth, cth, w, phi_dot, theta_dot, sigma, derivatives
         above) with ``derivatives=True``.
     """
     p = _params(p)
-    k = _eom_kernel(p.theta_row)
+    k = _eom_kernel(p.kernel_variant)
     args = (sphi, cphi, sth, cth, w, phi_dot, theta_dot, sigma)
     return list(k.full(p, *args) if derivatives else k.values(p, *args))
 
@@ -1344,7 +1424,7 @@ def _single_body_parts(t, x_sb, p, phi_mean, phi_amp, full):
     phi, phid = np.broadcast_to(phi, shape), np.broadcast_to(phid, shape)
     th = x_sb[..., 0] + p.beta_b
     sig, _ = sign_function(phid, p)
-    kern = _qaero_kernel()
+    kern = _qaero_kernel(p.kernel_variant.endswith("_kappa"))
     atoms = (np.sin(phi), np.cos(phi), np.sin(th), np.cos(th), x_sb[..., 1], phid, x_sb[..., 2], sig)
     out = kern.full(p, *atoms) if full else kern.values(p, *atoms)
     return p, x_sb, shape, out
