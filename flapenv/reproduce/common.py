@@ -25,13 +25,17 @@ def rel_diff(ours, paper) -> Optional[float]:
 
 @dataclass
 class Row:
-    """One compared quantity: the paper's value, ours, and a note (tolerance, gauge, caveat)."""
+    """One compared quantity: the paper's value, ours, and a note (tolerance, gauge, caveat).
+
+    ``printed``: optionally the same quantity for the parameter set that reproduces the paper's
+    printed numbers (a third column; absent from the dict and the table when None)."""
 
     quantity: str
     paper: Any
     ours: Any
     note: str = ""
     passed: Optional[bool] = None
+    printed: Any = None
 
     @property
     def rel(self):
@@ -40,9 +44,19 @@ class Row:
         except (TypeError, ValueError):
             return None
 
+    @property
+    def printed_rel(self):
+        try:
+            return rel_diff(self.printed, self.paper)
+        except (TypeError, ValueError):
+            return None
+
     def as_dict(self):
-        return {"quantity": self.quantity, "paper": jsonable(self.paper), "ours": jsonable(self.ours),
-                "rel_diff": self.rel, "note": self.note, "passed": self.passed}
+        out = {"quantity": self.quantity, "paper": jsonable(self.paper), "ours": jsonable(self.ours),
+               "rel_diff": self.rel, "note": self.note, "passed": self.passed}
+        if self.printed is not None:
+            out.update(paper_as_printed=jsonable(self.printed), paper_as_printed_rel_diff=self.printed_rel)
+        return out
 
 
 def _fmt(v) -> str:
@@ -61,11 +75,17 @@ def _fmt(v) -> str:
 
 
 def format_table(title: str, rows: Sequence[Row]) -> str:
-    """A Markdown table: quantity | paper | ours | rel. diff | check | note."""
-    out = [f"### {title}", "", "| quantity | paper | ours | rel. diff | check | note |", "|---|---|---|---|---|---|"]
+    """A Markdown table: quantity | paper | ours | rel. diff | check | note, with the columns
+    paper as printed | its rel. diff after "rel. diff" when any row has ``printed``."""
+    third = any(r.printed is not None for r in rows)
+
+    def rel_s(rel):
+        return "—" if rel is None or not math.isfinite(rel) else f"{rel:.2%}"
+
+    head = "| quantity | paper | ours | rel. diff | " + ("paper as printed | rel. diff | " if third else "")
+    out = [f"### {title}", "", head + "check | note |", "|---|---|---|---|" + ("---|---|" if third else "") + "---|---|"]
     for r in rows:
-        rel = r.rel
-        rel_s = "—" if rel is None or not math.isfinite(rel) else f"{rel:.2%}"
         chk = "—" if r.passed is None else ("pass" if r.passed else "FAIL")
-        out.append(f"| {r.quantity} | {_fmt(r.paper)} | {_fmt(r.ours)} | {rel_s} | {chk} | {r.note} |")
+        mid = f"{_fmt(r.printed)} | {rel_s(r.printed_rel)} | " if third else ""
+        out.append(f"| {r.quantity} | {_fmt(r.paper)} | {_fmt(r.ours)} | {rel_s(r.rel)} | {mid}{chk} | {r.note} |")
     return "\n".join(out)

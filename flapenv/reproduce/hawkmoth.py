@@ -18,9 +18,10 @@ import numpy as np
 from flapenv.studies import hawkmoth as ha
 from flapenv.models.hawkmoth import HawkmothParams
 
-from .common import Row
+from .common import Row, rel_diff
 
-__all__ = ["run", "analyse_variant", "sensitivity_markdown", "PAPER", "SPEC"]
+__all__ = ["run", "analyse_variant", "analyse_paper_as_printed", "sensitivity_markdown",
+           "attribution_markdown", "PAPER", "SPEC"]
 
 #: The paper's numbers (spec §10; paper eqs. 25, 26, 29, 30, 31 and §§4.2–4.5).
 PAPER = dict(
@@ -181,14 +182,99 @@ def analyse_variant(name, progress_update=None, fast=False):
     return out, objs
 
 
+#: The matched numbers of the attribution table: (key, label, paper value).
+_ATTRIBUTED = (
+    ("avg_unstable", "avg λ unstable", PAPER["avg_eigs"]["unstable"]),
+    ("avg_stable", "avg λ stable", PAPER["avg_eigs"]["stable"]),
+    ("avg_heave", "avg λ heave", PAPER["avg_eigs"]["heave"]),
+    ("A53", "A53", PAPER["A_rows456"][1, 2]),
+    ("A62", "A62", PAPER["A_rows456"][2, 1]),
+    ("A63", "A63", PAPER["A63"]),
+    ("A64", "A64", PAPER["A_rows456"][2, 3]),
+    ("U_R", "U_R/U† 1×", PAPER["shoot"]["U_R"]),
+    ("mu_unstable", "μ unstable 1×", PAPER["multipliers"]["unstable"]),
+    ("mu_heave", "μ heave 1×", PAPER["multipliers"]["heave"]),
+    ("hf_U_R", "U_R/U† 10×", PAPER["hf"]["U_R"]),
+    ("hf_mu_unstable", "μ unstable 10×", PAPER["hf"]["unstable"]),
+    ("hf_mu_heave", "μ heave 10×", PAPER["hf"]["heave"]),
+)
+
+
+def _attributed(summary):
+    av = summary["averaged"]
+    vals = dict(avg_unstable=summary["avg_unstable"], avg_stable=_stable_pair(av.eigenvalues),
+                avg_heave=summary["avg_heave"], A53=float(av.A[4, 2]), A62=float(av.A[5, 1]),
+                A63=av.A63, A64=float(av.A[5, 3]))
+    for k in ("U_R", "mu_unstable", "mu_heave", "hf_U_R", "hf_mu_unstable", "hf_mu_heave"):
+        vals[k] = summary[k]
+    return {k: dict(value=vals[k], rel_diff=rel_diff(vals[k], paper)) for k, _, paper in _ATTRIBUTED}
+
+
+def analyse_paper_as_printed(progress_update=None):
+    """The third column: :meth:`HawkmothParams.paper_as_printed` (paper θ-row) averaged at the
+    paper's printed point (:func:`~flapenv.studies.hawkmoth.paper_point`) and shot at 1× and 10×,
+    and the attribution of each matched number to the six settings (each switched off in turn).
+
+    Returns ``(data, objects)`` like :func:`analyse_variant`.
+    """
+    full, ablations = ha.paper_as_printed_study("paper")
+    if progress_update is not None:
+        progress_update()
+    p = HawkmothParams.paper_as_printed()
+    x, (U1, U2) = ha.paper_point(p)
+    av, orb, hf, ref = full["averaged"], full["orbit"], full["high_frequency"], full["reference"]
+    truncated = ha.paper_printed_analysis(p, "truncated")
+    default_at_point = ha.paper_printed_analysis(HawkmothParams())
+    data = dict(
+        parameters=dataclasses.asdict(p), items=[dict(label=lb, field=fd) for lb, fd in ha.PAPER_AS_PRINTED_ITEMS],
+        point=dict(x=x, U1=U1, U2=U2, U1_over_U_dagger=U1 / p.U_dagger, U2_over_U_dagger=U2 / p.U_dagger,
+                   phi_bar_deg=math.degrees(x[1]), phi_dot_bar=x[4]),
+        U_dagger=p.U_dagger, averaged=av.as_dict(), truncated_at_point=truncated.as_dict(),
+        default_params_at_point=default_at_point.as_dict(),
+        shooting=_orbit_dict(orb, p), reference=_ref_dict(ref),
+        high_frequency=_orbit_dict(hf, ha.high_frequency_params(p)),
+        matched=_attributed(full),
+        attribution=[dict(label=r["label"], field=r["field"], default=getattr(HawkmothParams(), r["field"]),
+                          numbers=_attributed(r)) for r in ablations],
+    )
+    return data, dict(p=p, av=av, orb=orb, hf=hf, ref=ref)
+
+
+def attribution_markdown(data) -> str:
+    """The attribution table (each setting of the paper-as-printed set switched off in turn) as
+    Markdown: relative difference from the paper's value of each matched number."""
+    pa = data["paper_as_printed"]
+    head = "| set | " + " | ".join(lb for _, lb, _ in _ATTRIBUTED) + " |"
+    out = [head, "|---|" + "---|" * len(_ATTRIBUTED)]
+
+    def cells(nums):
+        c = []
+        for k, _, _ in _ATTRIBUTED:
+            r = nums[k]["rel_diff"]
+            c.append("—" if r is None else f"{r:.1%}")
+        return " | ".join(c)
+
+    out.append(f"| all six | {cells(pa['matched'])} |")
+    for r in pa["attribution"]:
+        out.append(f"| without {r['label']} | {cells(r['numbers'])} |")
+    return "\n".join(out)
+
+
 def _rows(data, objs):
     v = data["variants"]["paper"]
     vc = data["variants"]["consistent"]
     P = PAPER
     ex, tr = objs["paper"]["ex"], objs["paper"]["tr"]
     exc = objs["consistent"]["ex"]
+    pp = objs.get("paper_as_printed")
+    pd = data.get("paper_as_printed")
     rows = []
-    add = rows.append
+
+    def add(row, printed=None):
+        row.printed = printed if pp is not None else None
+        rows.append(row)
+
+    pav = pp["av"] if pp else None
     add(Row("C_Lα [1/rad] (spec §4.6)", SPEC["C_L_alpha"], v["C_L_alpha"], "Helmbold, AR = R²/S; paper: not printed",
             abs(v["C_L_alpha"] / SPEC["C_L_alpha"] - 1) < 5e-5))
     add(Row("k_L [m] (spec §6)", SPEC["k_L"], v["k_L"], "", abs(v["k_L"] / SPEC["k_L"] - 1) < 5e-5))
@@ -206,9 +292,10 @@ def _rows(data, objs):
     names = ["z", "φ", "θ", "w", "φ̇", "θ̇"]
     for i, r in enumerate((3, 4, 5)):
         for j in range(1, 6):
-            add(Row(f"A{r + 1}{j + 1} (∂{names[r]}̇/∂{names[j]}, exact avg)", P["A_rows456"][i, j], float(ex.A[r, j]), ""))
+            add(Row(f"A{r + 1}{j + 1} (∂{names[r]}̇/∂{names[j]}, exact avg)", P["A_rows456"][i, j], float(ex.A[r, j]), ""),
+                pav and float(pav.A[r, j]))
     add(Row("A63 pitch stiffness [1/s²]", P["A63"], ex.A63, "±30 % and negative",
-            ex.A63 < 0 and abs(ex.A63 / P["A63"] - 1) <= 0.30))
+            ex.A63 < 0 and abs(ex.A63 / P["A63"] - 1) <= 0.30), pav and pav.A63)
     add(Row("A63 (truncated series)", P["A63"], tr.A63, "negative", tr.A63 < 0))
     add(Row("A_d63 (= ∂Z/∂x at trim)", 0.0, ex.Ad63, "exactly 0 in the paper variant", abs(ex.Ad63) < 1e-9))
     lm = v["averaged"]["A63_limit_wing_mass"]
@@ -217,11 +304,15 @@ def _rows(data, objs):
     lc = v["averaged"]["A63_limit_C_L_alpha"]
     add(Row("A63(C_Lα/55)/A63 at fixed torque (C_Lα → 0)", 0.0, lc[-1]["A63_fixed_torque"] / lc[0]["A63_fixed_torque"],
             "∝ C_Lα at fixed U; re-trimmed A63 stays (U† ∝ C_Lα^−½)", abs(lc[-1]["A63_fixed_torque"] / lc[0]["A63_fixed_torque"]) < 0.03))
-    add(Row("avg eigenvalue, unstable pair", P["avg_eigs"]["unstable"], ha.unstable_pair(ex.eigenvalues), "not reachable (spec §10)"))
-    add(Row("avg eigenvalue, stable pair", P["avg_eigs"]["stable"], _stable_pair(ex.eigenvalues), ""))
+    add(Row("avg eigenvalue, unstable pair", P["avg_eigs"]["unstable"], ha.unstable_pair(ex.eigenvalues), "not reachable (spec §10)"),
+        pav and ha.unstable_pair(pav.eigenvalues))
+    add(Row("avg eigenvalue, stable pair", P["avg_eigs"]["stable"], _stable_pair(ex.eigenvalues), ""),
+        pav and _stable_pair(pav.eigenvalues))
     hv = ha.heave_mode(ex.eigenvalues)
-    add(Row("avg eigenvalue, heave subsidence", P["avg_eigs"]["heave"], hv, "±10 %", hv is not None and abs(hv / -4.05 - 1) <= 0.10))
-    add(Row("avg mode structure (paper variant)", "1 unst. pair, 1 st. pair, 1 st. real, eigenvalue 0", _modes_str(ex.modes), "", _modes_ok(ex.modes)))
+    add(Row("avg eigenvalue, heave subsidence", P["avg_eigs"]["heave"], hv, "±10 %", hv is not None and abs(hv / -4.05 - 1) <= 0.10),
+        pav and ha.heave_mode(pav.eigenvalues))
+    add(Row("avg mode structure (paper variant)", "1 unst. pair, 1 st. pair, 1 st. real, eigenvalue 0", _modes_str(ex.modes), "", _modes_ok(ex.modes)),
+        pav and _modes_str(pav.modes))
     add(Row("avg mode structure (consistent)", "1 unst. pair, 1 st. pair, 1 st. real, eigenvalue 0", _modes_str(exc.modes), "", _modes_ok(exc.modes)))
     add(Row("avg unstable pair (consistent)", P["avg_eigs"]["unstable"], ha.unstable_pair(exc.eigenvalues), ""))
     add(Row("avg A63 (consistent)", P["A63"], exc.A63, "wing inertia/weight in the θ-row (spec §3.6)"))
@@ -230,29 +321,45 @@ def _rows(data, objs):
     ref = s["reference"]
     add(Row("shooting U_R/U† (RK4 480, U2 = 0.07 U†)", P["shoot"]["U_R"], s["U_R_over_U_dagger"],
             "in [1.00, 1.12] and above the exact-averaged value",
-            1.0 <= s["U_R_over_U_dagger"] <= 1.12 and s["U_R_over_U_dagger"] > ex.U_R_over_U_dagger))
-    add(Row("shooting U_R/U† (DOP853 reference)", P["shoot"]["U_R"], ref["U_R_over_U_dagger"], ""))
-    add(Row("shooting U1/U† at U2 = 0.07 U†", P["shoot"]["U1"], s["U1_over_U_dagger"], "gauge-dependent"))
+            1.0 <= s["U_R_over_U_dagger"] <= 1.12 and s["U_R_over_U_dagger"] > ex.U_R_over_U_dagger),
+        pd and pd["shooting"]["U_R_over_U_dagger"])
+    add(Row("shooting U_R/U† (DOP853 reference)", P["shoot"]["U_R"], ref["U_R_over_U_dagger"], ""),
+        pd and pd["reference"]["U_R_over_U_dagger"])
+    add(Row("shooting U1/U† at U2 = 0.07 U†", P["shoot"]["U1"], s["U1_over_U_dagger"], "gauge-dependent"),
+        pd and pd["shooting"]["U1_over_U_dagger"])
     for k, i in (("phi0", 1), ("theta0", 2), ("w0", 3), ("phid0", 4), ("thetad0", 5)):
-        add(Row(f"orbit point {k} (eq. 29 gauge)", P["shoot"][k], float(s["x0"][i]), "gauge-dependent"))
+        add(Row(f"orbit point {k} (eq. 29 gauge)", P["shoot"][k], float(s["x0"][i]), "gauge-dependent"),
+            pd and float(pd["shooting"]["x0"][i]))
     mu_ref = ref["multipliers"]
-    add(Row("multiplier, unstable pair (DOP853)", P["multipliers"]["unstable"], ha.unstable_pair(mu_ref, True), "not reachable (spec §10)"))
-    add(Row("multiplier, unstable pair (RK4 480)", P["multipliers"]["unstable"], ha.unstable_pair(s["multipliers"], True), ""))
-    add(Row("multiplier, stable pair (DOP853)", P["multipliers"]["stable"], _stable_pair(mu_ref, True), ""))
+    pmu_ref = pd and pd["reference"]["multipliers"]
+    pmu4 = pd and pd["shooting"]["multipliers"]
+    add(Row("multiplier, unstable pair (DOP853)", P["multipliers"]["unstable"], ha.unstable_pair(mu_ref, True), "not reachable (spec §10)"),
+        pd and ha.unstable_pair(pmu_ref, True))
+    add(Row("multiplier, unstable pair (RK4 480)", P["multipliers"]["unstable"], ha.unstable_pair(s["multipliers"], True), ""),
+        pd and ha.unstable_pair(pmu4, True))
+    add(Row("multiplier, stable pair (DOP853)", P["multipliers"]["stable"], _stable_pair(mu_ref, True), ""),
+        pd and _stable_pair(pmu_ref, True))
     hm_ = ha.heave_mode(mu_ref, True)
-    add(Row("multiplier, heave (DOP853)", P["multipliers"]["heave"], hm_, "0.87 ± 0.02", hm_ is not None and abs(hm_ - 0.87) <= 0.02))
+    add(Row("multiplier, heave (DOP853)", P["multipliers"]["heave"], hm_, "0.87 ± 0.02", hm_ is not None and abs(hm_ - 0.87) <= 0.02),
+        pd and ha.heave_mode(pmu_ref, True))
     hm4 = ha.heave_mode(s["multipliers"], True)
-    add(Row("multiplier, heave (RK4 480)", P["multipliers"]["heave"], hm4, "0.87 ± 0.02", hm4 is not None and abs(hm4 - 0.87) <= 0.02))
+    add(Row("multiplier, heave (RK4 480)", P["multipliers"]["heave"], hm4, "0.87 ± 0.02", hm4 is not None and abs(hm4 - 0.87) <= 0.02),
+        pd and ha.heave_mode(pmu4, True))
     add(Row("structural multiplier, abs(μ − 1)", 0.0, s["structural_error"], "< 1e-6 (paper lists exponent 0)", s["structural_error"] < 1e-6))
     ex_ref = ref["exponents"]
-    add(Row("exponent, unstable pair [1/s]", P["exponents"]["unstable"], complex(ex_ref[np.argmax(np.abs(mu_ref))]), ""))
-    add(Row("exponent, heave [1/s]", P["exponents"]["heave"], math.log(hm_) / (1 / 26.3), ""))
+    pex = pd and pd["reference"]["exponents"]
+    phm = pd and ha.heave_mode(pmu_ref, True)
+    add(Row("exponent, unstable pair [1/s]", P["exponents"]["unstable"], complex(ex_ref[np.argmax(np.abs(mu_ref))]), ""),
+        pd and complex(pex[np.argmax(np.abs(pmu_ref))]))
+    add(Row("exponent, heave [1/s]", P["exponents"]["heave"], math.log(hm_) / (1 / 26.3), ""),
+        pd and phm is not None and math.log(phm) / (1 / 26.3) or None)
     g = s["gauge"]
     add(Row("gauge: ΔU_R/U† (DOP853, U2 = 0 vs 0.07 U†)", 0.0, g["reference_U_R_difference"], "< 1e-6", g["reference_U_R_difference"] < 1e-6))
     add(Row("gauge: Δμ (DOP853)", 0.0, g["reference_multiplier_difference"], "< 1e-6", g["reference_multiplier_difference"] < 1e-6))
     add(Row("gauge: Δμ (RK4 480, grid-aligned shift)", 0.0, g["rk4_aligned_multiplier_difference"], "< 1e-6", g["rk4_aligned_multiplier_difference"] < 1e-6))
     add(Row("gauge: Δμ (RK4 480, arbitrary shift)", 0.0, g["rk4_multiplier_difference"], "RK4 grid effect, not a gauge effect"))
-    add(Row("Floquet mode structure (paper variant)", "1 unst. pair, 1 st. pair, 1 st. real, multiplier \"0\"", _modes_str(ref["modes"]), "", _modes_ok(ref["modes"])))
+    add(Row("Floquet mode structure (paper variant)", "1 unst. pair, 1 st. pair, 1 st. real, multiplier \"0\"", _modes_str(ref["modes"]), "", _modes_ok(ref["modes"])),
+        pd and _modes_str(pd["reference"]["modes"]))
     rc = vc["shooting"]["reference"]
     add(Row("Floquet mode structure (consistent)", "1 unst. pair, 1 st. pair, 1 st. real, multiplier \"0\"", _modes_str(rc["modes"]), "", _modes_ok(rc["modes"])))
     add(Row("multiplier, unstable pair (consistent, DOP853)", P["multipliers"]["unstable"], ha.unstable_pair(rc["multipliers"], True), ""))
@@ -260,13 +367,18 @@ def _rows(data, objs):
             1.0 <= vc["shooting"]["U_R_over_U_dagger"] <= 1.12 and vc["shooting"]["U_R_over_U_dagger"] > exc.U_R_over_U_dagger))
     # 10x
     h = s["high_frequency"]
-    add(Row("10 f: U_R/U†", P["hf"]["U_R"], h["U_R_over_U_dagger"], f"exact average: {ex.U_R_over_U_dagger:.4f}"))
+    ph = pd and pd["high_frequency"]
+    add(Row("10 f: U_R/U†", P["hf"]["U_R"], h["U_R_over_U_dagger"], f"exact average: {ex.U_R_over_U_dagger:.4f}"),
+        ph and ph["U_R_over_U_dagger"])
     mh = h["multipliers"]
-    add(Row("10 f: multiplier, unstable pair", P["hf"]["unstable"], ha.unstable_pair(mh, True), ""))
-    add(Row("10 f: multiplier, heave", P["hf"]["heave"], ha.heave_mode(mh, True), ""))
+    add(Row("10 f: multiplier, unstable pair", P["hf"]["unstable"], ha.unstable_pair(mh, True), ""),
+        ph and ha.unstable_pair(ph["multipliers"], True))
+    add(Row("10 f: multiplier, heave", P["hf"]["heave"], ha.heave_mode(mh, True), ""),
+        ph and ha.heave_mode(ph["multipliers"], True))
     eh = h["exponents"]
     add(Row("10 f: exponent, unstable pair", P["hf"]["exp_unstable"], complex(eh[np.argmax(np.abs(mh))]),
-            f"exact averaged eigenvalue {ha.unstable_pair(ex.eigenvalues):.4g}"))
+            f"exact averaged eigenvalue {ha.unstable_pair(ex.eigenvalues):.4g}"),
+        ph and complex(ph["exponents"][np.argmax(np.abs(ph["multipliers"]))]))
     rel = abs(complex(eh[np.argmax(np.abs(mh))]) - ha.unstable_pair(ex.eigenvalues)) / abs(ha.unstable_pair(ex.eigenvalues))
     add(Row("10 f exponent vs exact averaged eigenvalue (rel.)", 0.0, rel, "< 2 % (spec §8.4)", rel < 0.02))
     # single body
@@ -394,10 +506,11 @@ def run(figures_dir=None, progress=True, fast=False):
     rows : list of Row
     data : dict
         ``variants.<paper|consistent>.{U_dagger, C_L_alpha, k_L, averaged, shooting,
-        single_body}``, ``sensitivity.<variant>``, timings.
+        single_body}``, ``sensitivity.<variant>``, ``paper_as_printed`` (the third column and
+        its attribution, :func:`analyse_paper_as_printed`), timings.
     """
     t_start = time.perf_counter()
-    total = 2 * 5 + (0 if fast else 2) + (1 if figures_dir else 0)
+    total = 2 * 5 + (0 if fast else 2) + 1 + (1 if figures_dir else 0)
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -419,6 +532,9 @@ def run(figures_dir=None, progress=True, fast=False):
         t0 = time.perf_counter()
         data["sensitivity"] = {name: _sens_rows(name, step) for name in ("paper", "consistent")}
         timings["sensitivity"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    data["paper_as_printed"], objs["paper_as_printed"] = analyse_paper_as_printed(step)
+    timings["paper_as_printed"] = time.perf_counter() - t0
     rows = _rows(data, objs) + _sens_table_rows(data)
     if figures_dir is not None:
         data["figures"] = _figures(figures_dir, data, objs)

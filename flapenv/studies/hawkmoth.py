@@ -81,6 +81,12 @@ __all__ = [
     "high_frequency_params",
     "choice_alternatives",
     "sensitivity",
+    "PAPER_POINT",
+    "PAPER_AS_PRINTED_ITEMS",
+    "paper_point",
+    "averaged_at",
+    "paper_printed_analysis",
+    "paper_as_printed_study",
     "SCALE",
 ]
 
@@ -613,7 +619,8 @@ class AveragedAnalysis:
     Attributes
     ----------
     method : {"exact", "truncated"}
-    gauge : {"U2=0", "U2", "paper"}
+    gauge : {"U2=0", "U2", "paper", "point"}
+        ``"point"``: no trim, the linearisation at a given point (:func:`averaged_at`).
     success : bool
     message : str
     x : ndarray (6,)
@@ -1031,3 +1038,101 @@ def sensitivity(p=None, progress=None, base_orbit=None, n_steps: int = 240, rtol
                    floq_exponent=None if mu is None else complex(np.log(abs(mu)) + 1j * np.angle(mu)) / q.period)
         rows.append(row)
     return rows
+
+
+# =============================================================================================
+# The paper's printed numbers (docs/reproduction.md, "The paper's printed numbers")
+# =============================================================================================
+
+#: Where the paper's eq. 26 is printed: its averaged trim (eq. 25: U1 = 0.97 U†, U2 = 0.24 U†,
+#: φ̄ = 7.12°) with θ̄ = w̄ = θ̇̄ = 0 and the averaged flap rate φ̇̄ = −U2 / (ω I_F) that makes
+#: the cycle-mean flap velocity zero (the VOC flow adds ⟨Φ(t)⟩ / I_F = U2 / (ω I_F)).
+PAPER_POINT = dict(U1_over_U_dagger=0.97, U2_over_U_dagger=0.24, phi_bar_deg=7.12)
+
+#: The six settings of :meth:`HawkmothParams.paper_as_printed`: (label, field).
+PAPER_AS_PRINTED_ITEMS = (
+    ("sign_My = +1", "sign_My"),
+    ("k = 0.44 c̄", "k"),
+    ("d̂ = 0", "d_hat"),
+    ("m_w = 0.057 m_b (pair)", "wing_mass_fraction"),
+    ("κ_θ = 2", "kappa_theta"),
+    ("κ_D = 1/8", "kappa_D"),
+)
+
+
+def paper_point(p=None):
+    """The paper's printed point for ``p``: ``(x̄ (6,), (U1, U2))`` (:data:`PAPER_POINT`)."""
+    p = _p(p)
+    Ud = p.U_dagger
+    U1, U2 = PAPER_POINT["U1_over_U_dagger"] * Ud, PAPER_POINT["U2_over_U_dagger"] * Ud
+    x = np.array([0.0, math.radians(PAPER_POINT["phi_bar_deg"]), 0.0, 0.0, -U2 / (p.omega * p.I_F), 0.0])
+    return x, (U1, U2)
+
+
+def averaged_at(p, x, U1, U2, method: str = "exact", k3: float = 3.0) -> AveragedAnalysis:
+    """The averaged field's linearisation at a given point (x̄, U1, U2), no trim (``gauge =
+    "point"``; ``residual`` is F̄ there, not zero in general). Same differences as
+    :func:`averaged_analysis`."""
+    p = _p(p)
+    Ud = p.U_dagger
+    fbar = _fbar(p, method, k3)
+    xt, ut = np.asarray(x, float), np.array([U1, U2], float)
+    eps = np.concatenate([FD_STEPS, [1e-6 * Ud, 1e-6 * Ud]])
+    A, B = _linearize(fbar, xt, ut, eps=eps)
+    Ad = HawkmothFlier(p).drift_jacobian(xt)
+    ev = np.linalg.eigvals(A).astype(complex)
+    ev = ev[np.lexsort((-ev.imag, -ev.real))]
+    return AveragedAnalysis(
+        method=method, gauge="point", success=True, message="linearised at the given point (no trim)",
+        x=xt, U1=float(U1), U2=float(U2), U_R_over_U_dagger=float(np.hypot(U1, U2) / Ud), A=A, B=B,
+        Ad=Ad, Ac=A - Ad, eigenvalues=ev, residual=fbar(xt, ut), k3=k3,
+    )
+
+
+def paper_printed_analysis(p=None, method: str = "exact", k3: float = 3.0) -> AveragedAnalysis:
+    """:func:`averaged_at` the paper's printed point (:func:`paper_point`)."""
+    x, (U1, U2) = paper_point(p)
+    return averaged_at(p, x, U1, U2, method=method, k3=k3)
+
+
+def _printed_summary(q, reference: bool):
+    """Averaged (printed point) and shooting (1×, U2 = 0.07 U†; 10×, U2 = 0) numbers of ``q``."""
+    av = paper_printed_analysis(q)
+    orb = hover_orbit(q, U2=0.07 * q.U_dagger)
+    hq = high_frequency_params(q)
+    hf = hover_orbit(hq, U2=0.0)
+    out = dict(
+        averaged=av, orbit=orb, high_frequency=hf,
+        avg_unstable=unstable_pair(av.eigenvalues), avg_heave=heave_mode(av.eigenvalues),
+        U_R=orb.U_R_over_U_dagger, mu_unstable=unstable_pair(orb.floquet.multipliers, True),
+        mu_heave=heave_mode(orb.floquet.multipliers, True),
+        hf_U_R=hf.U_R_over_U_dagger, hf_mu_unstable=unstable_pair(hf.floquet.multipliers, True),
+        hf_mu_heave=heave_mode(hf.floquet.multipliers, True),
+    )
+    if reference:
+        out["reference"] = hover_orbit_reference(q, U2=0.07 * q.U_dagger, x_guess=orb.x0, U1_guess=orb.U1,
+                                                 rtol=1e-11)
+    return out
+
+
+def paper_as_printed_study(theta_row: str = "paper", progress=None, reference: bool = True):
+    """The paper-as-printed set and each of its six settings switched off in turn.
+
+    Returns ``(full, ablations)``: ``full`` the summary of
+    :meth:`HawkmothParams.paper_as_printed` (averaged analysis at the printed point, RK4 orbits at
+    1× (U2 = 0.07 U†, the paper's gauge) and 10× (U2 = 0), their U_R/U† and multipliers, and with
+    ``reference`` the DOP853 orbit at 1×); ``ablations`` one summary per item of
+    :data:`PAPER_AS_PRINTED_ITEMS` with that field back at its :class:`HawkmothParams` default
+    (``label``, ``field`` added).
+    """
+    base = HawkmothParams.paper_as_printed(theta_row=theta_row)
+    default = HawkmothParams(theta_row=theta_row)
+    full = _printed_summary(base, reference)
+    ablations = []
+    items = PAPER_AS_PRINTED_ITEMS if progress is None else progress(PAPER_AS_PRINTED_ITEMS)
+    for label, field in items:
+        q = dataclasses.replace(base, **{field: getattr(default, field)})
+        row = _printed_summary(q, False)
+        row.update(label=label, field=field)
+        ablations.append(row)
+    return full, ablations
