@@ -42,6 +42,10 @@ Flags (fields of :class:`HawkmothParams`)
 ``rho``, ``g``         1.225 kg/m³, 9.81 m/s² [CHOICE] (spec §5.3); rho = 0 switches the
                        aerodynamics off.
 ``beta_b``             stroke-plane inclination to the body x–y plane, 0 (spec §2.4).
+``kappa_theta``,       non-physical factors on M_x in Q_θ and on the translational flap drag in
+``kappa_D``            Q_φ; 1 (default, physical). :meth:`HawkmothParams.paper_as_printed` sets
+                       them (2, 1/8) with four other settings to reproduce the paper's printed
+                       numbers (docs/reproduction.md).
 
 [CHOICE]s and where they come from: c̄ = S/R inside c(r) (spec §5.1); C_Lα from the Helmbold /
 extended lifting-line formula with AR = R²/S and a_0 = 2π (spec §4.6); Δx = k − c/4,

@@ -225,12 +225,15 @@ def analyse_paper_as_printed(progress_update=None):
     av, orb, hf, ref = full["averaged"], full["orbit"], full["high_frequency"], full["reference"]
     truncated = ha.paper_printed_analysis(p, "truncated")
     default_at_point = ha.paper_printed_analysis(HawkmothParams())
+    # κ_θ = 2 acts through Q_θ / I_yb: halving I_yb instead (κ_θ = 1) doubles the same entries
+    half_Iyb = ha.paper_printed_analysis(dataclasses.replace(p, kappa_theta=1.0, I_yb=p.I_yb / 2))
     data = dict(
         parameters=dataclasses.asdict(p), items=[dict(label=lb, field=fd) for lb, fd in ha.PAPER_AS_PRINTED_ITEMS],
         point=dict(x=x, U1=U1, U2=U2, U1_over_U_dagger=U1 / p.U_dagger, U2_over_U_dagger=U2 / p.U_dagger,
                    phi_bar_deg=math.degrees(x[1]), phi_dot_bar=x[4]),
         U_dagger=p.U_dagger, averaged=av.as_dict(), truncated_at_point=truncated.as_dict(),
         default_params_at_point=default_at_point.as_dict(),
+        kappa_theta_1_half_I_yb_at_point=half_Iyb.as_dict(),
         shooting=_orbit_dict(orb, p), reference=_ref_dict(ref),
         high_frequency=_orbit_dict(hf, ha.high_frequency_params(p)),
         matched=_attributed(full),
