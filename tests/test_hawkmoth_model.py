@@ -165,6 +165,7 @@ def _compare(d, mine, spec, n=12, seed=0, sigma_values=(1.0, -1.0)):
         vals = {k: rng.uniform(0.3, 2.0) for k in sorted(P)}
         alpha = rng.uniform(0.1, 1.4)
         vals.update(s_a=math.sin(alpha), c_a=math.cos(alpha), beta_b=0.0, s_My=rng.choice([-1.0, 1.0]))
+        vals.update(kap_th=1.0, kap_D=1.0)  # the spec's expressions are the physical model (κ = 1)
         vals["I_z"] = vals["I_x"] + vals["I_y"]
         xs = list(rng.uniform(-2, 2, 6))
         for sig in sigma_values:

@@ -164,3 +164,16 @@ def test_paper_as_printed_shooting_matches_the_paper_at_10x():
     assert abs(r.U_R_over_U_dagger - PAPER["hf"]["U_R"]) < 1e-4
     assert abs(ha.unstable_pair(r.floquet.multipliers, True) - PAPER["hf"]["unstable"]) < 1e-3
     assert abs(ha.heave_mode(r.floquet.multipliers, True) - PAPER["hf"]["heave"]) < 1e-3
+
+
+def test_report_third_column_only_where_given():
+    """The reports' tables and row dicts carry the paper-as-printed column only when set."""
+    from flapenv.reproduce.common import Row, format_table
+
+    plain = [Row("a", 2.0, 1.0)]
+    assert "paper as printed" not in format_table("t", plain)
+    assert "paper_as_printed" not in plain[0].as_dict()
+    both = plain + [Row("b", 4.0, 3.0, printed=5.0)]
+    text = format_table("t", both)
+    assert "paper as printed" in text and "| 5 | 25.00% |" in text
+    assert both[1].as_dict()["paper_as_printed_rel_diff"] == pytest.approx(0.25)
