@@ -495,7 +495,7 @@ class HawkmothParams:
         non-physical factors ``kappa_theta = 2`` and ``kappa_D = 1/8``. ``changes`` override
         fields (e.g. ``theta_row``), as in :func:`dataclasses.replace`.
         """
-        c_bar = cls.S / cls.R  # the class defaults' c̄ = S / R (spec §5.1)
+        c_bar = changes.get("S", cls.S) / changes.get("R", cls.R)  # c̄ = S / R (spec §5.1)
         base = dict(sign_My=1, k=0.44 * c_bar, d_hat=0.0, wing_mass_fraction=0.057,
                     kappa_theta=2.0, kappa_D=0.125)
         base.update(changes)
