@@ -16,6 +16,7 @@ is spelled, parsed, checked and explained the same way in every tool:
 ``--episode-seed``  seed of the first evaluation episode of seed 0 (see :func:`episode_seed`)
 ``--out``           where the tool writes what it makes (a run or sweep directory, a video)
 ``--json``          also write the results as strict JSON to this file (``-``: stdout)
+``--trust-pickles`` load saved model/statistics files that carry no hash record (see below)
 ``--no-progress``   no progress bar and no progress lines
 ``--timesteps``     environment steps of RL training, >= 1
 ``--set``           ``KEY=VALUE`` / ``ALGO.KEY=VALUE``: override a tuned RL setting (repeatable)
@@ -26,6 +27,16 @@ with failed trials); :data:`EXIT_USAGE` 2 a bad command line or a request the to
 (printed as ``prog: error: ...``, as argparse does, never a traceback); :data:`EXIT_LOCKED` 3
 a run directory held by another live run; :data:`EXIT_INTERRUPTED` 130 stopped by Ctrl-C
 (128 + the signal number in general: 143 for SIGTERM).
+
+Output locations are checked when the command line is parsed, before any work starts
+(:func:`output_type`, :func:`writable_path`): a place that cannot be written is a usage error,
+never a traceback after an hour of work.
+
+Saved models (SB3 ``.zip``) and ``VecNormalize`` statistics (``.pkl``) are pickles: loading one
+can run any code it holds. Load them only from sources you trust. The tools load the statistics
+and the replay buffer of a run only after their SHA-256 matches the record saved with the model
+(:func:`controllers.agents.storage.check_pair_record`); files without a record are refused unless
+``--trust-pickles`` (:data:`TRUST_PICKLES_HELP`) says to load them anyway.
 
 Spellings of earlier versions (``--seed``, ``--eval-seed``, ``--eval-episodes``, ...) are
 accepted for one release by :func:`add_deprecated`, which prints a note naming the new
@@ -40,7 +51,9 @@ after parsing into ``prog: error: ...`` and 2.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import tempfile
 from pathlib import Path
 from typing import Callable, Iterable, Optional, Sequence
 
@@ -50,7 +63,8 @@ from flapenv import checks, jsonio
 __all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_USAGE", "EXIT_LOCKED", "EXIT_INTERRUPTED", "SEED_MAX",
            "EPISODE_SEED_STRIDE", "UsageError", "parser", "add_env", "add_seeds", "add_episodes",
            "add_episode_seed", "add_out", "add_json", "add_no_progress", "add_timesteps", "add_set",
-           "add_deprecated", "integer_type", "number_type", "env_type", "seeds_type", "parse_seeds", "parse_sets",
+           "add_deprecated", "add_trust_pickles", "TRUST_PICKLES_HELP", "output_type", "writable_path",
+           "integer_type", "number_type", "env_type", "seeds_type", "parse_seeds", "parse_sets",
            "episode_seed", "write_json", "run"]
 
 EXIT_OK = 0
@@ -123,6 +137,66 @@ def env_type(text: str) -> str:
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"unknown task {text!r}; one of {', '.join(registry.TASKS)} (or their flapenv/... ids)") from None
+
+
+def writable_path(path, *, directory: bool = False, suffixes: Optional[Sequence[str]] = None) -> Path:
+    """``path`` as a Path, once it is known that the tool can write it there: a file (or, with
+    ``directory``, a directory) that exists and may be replaced, or a new one whose missing parent
+    directories can be made. ``suffixes`` (e.g. ``(".gif", ".mp4")``, compared in lower case):
+    the extensions the tool can write. Checked by making and removing a temporary file in the
+    nearest existing directory (so that a read-only filesystem or a file in the way is found even
+    as root, who ignores permissions). Raises ValueError saying why not."""
+    text = os.fspath(path)
+    if not str(text).strip():
+        raise ValueError("an empty path")
+    if "\0" in str(text):
+        raise ValueError(f"{text!r} contains a NUL character")
+    p = Path(text)
+    if suffixes is not None and p.suffix.lower() not in tuple(s.lower() for s in suffixes):
+        raise ValueError(f"{p}: unknown extension {p.suffix or '(none)'!r}; one of {', '.join(suffixes)}")
+    try:
+        if p.exists():
+            if directory and not p.is_dir():
+                raise ValueError(f"{p} is a file, not a directory")
+            if not directory and p.is_dir():
+                raise ValueError(f"{p} is a directory, not a file")
+            where = p if directory else p.parent
+        else:
+            where = p.parent
+            while not where.exists() and where != where.parent:
+                where = where.parent
+            if not where.is_dir():
+                raise ValueError(f"cannot write {p}: {where} is a file, not a directory")
+            most = os.pathconf(where, "PC_NAME_MAX") if hasattr(os, "pathconf") else 255
+            long = [part for part in p.relative_to(where).parts if len(os.fsencode(part)) > most] \
+                if p.is_relative_to(where) else []
+            if long:
+                raise ValueError(f"cannot write {p}: the name {long[0][:40]!r}... is longer than {most} bytes")
+        fd, probe = tempfile.mkstemp(prefix=".write-test.", dir=where)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ValueError(f"cannot write {p}: {exc.strerror or exc}") from None
+    return p
+
+
+def output_type(*, directory: bool = False, suffixes: Optional[Sequence[str]] = None,
+                stdout: bool = False) -> Callable[[str], Path]:
+    """argparse ``type`` of an output location (``--out``, ``--json``, ``--tensorboard``, ...):
+    the Path, checked with :func:`writable_path` while the command line is parsed, so that an
+    unwritable place is ``prog: error: argument --json: cannot write ...`` (exit 2) before the
+    work starts. ``stdout``: ``-`` means standard output (returned as ``Path("-")``)."""
+
+    def conv(text):
+        if stdout and text == "-":
+            return Path("-")
+        try:
+            return writable_path(text, directory=directory, suffixes=suffixes)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    conv.__name__ = "directory" if directory else "path"
+    return conv
 
 
 def parse_seeds(items: Iterable) -> tuple:
@@ -255,16 +329,30 @@ def add_episode_seed(ap, *, default: int, help: Optional[str] = None):
                                   f"SEED + {EPISODE_SEED_STRIDE} s") + f" (default {default})")
 
 
-def add_out(ap, *, help: str, required: bool = False, default=None):
-    """``--out PATH`` -> ``args.out`` (a Path, or ``default``)."""
-    ap.add_argument("--out", type=Path, default=default, required=required, metavar="PATH", help=help)
+def add_out(ap, *, help: str, required: bool = False, default=None, kind: Optional[str] = None):
+    """``--out PATH`` -> ``args.out`` (a Path, or ``default``). ``kind`` ``"file"`` or ``"dir"``:
+    checked writable while parsing (:func:`output_type`); None: any path (the tool checks)."""
+    typ = Path if kind is None else output_type(directory=checks.choice("kind", kind, ("file", "dir")) == "dir")
+    ap.add_argument("--out", type=typ, default=default, required=required, metavar="PATH", help=help)
 
 
 def add_json(ap, *, help: Optional[str] = None):
-    """``--json PATH`` -> ``args.json`` (a Path, ``-`` for stdout, or None); write it with
-    :func:`write_json`."""
-    ap.add_argument("--json", type=Path, default=None, metavar="PATH",
+    """``--json PATH`` -> ``args.json`` (a Path, ``-`` for stdout, or None), checked writable
+    while parsing (:func:`output_type`); write it with :func:`write_json`."""
+    ap.add_argument("--json", type=output_type(stdout=True), default=None, metavar="PATH",
                     help=help or "also write the results as strict JSON to PATH (-: stdout)")
+
+
+#: the help text of ``--trust-pickles`` (for tools that add the option themselves)
+TRUST_PICKLES_HELP = ("load saved model and statistics files that carry no hash record (saved by an earlier version, "
+                      "or not by train.py). These files are pickles: loading one can run any code it holds; load "
+                      "them only from sources you trust")
+
+
+def add_trust_pickles(ap):
+    """``--trust-pickles`` -> ``args.trust_pickles``: load model/statistics pickles without a
+    hash record (:data:`TRUST_PICKLES_HELP`)."""
+    ap.add_argument("--trust-pickles", action="store_true", help=TRUST_PICKLES_HELP)
 
 
 def add_no_progress(ap):

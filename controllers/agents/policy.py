@@ -4,7 +4,9 @@ controllers (``predict(obs, state=None, episode_start=None, deterministic=True)`
 
 from __future__ import annotations
 
+import io
 import pickle
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -13,7 +15,8 @@ import flapenv  # noqa: F401  (registers the ids)
 import flapenv.registry as registry
 
 from .builders import algo_class
-from .storage import detect_algo, load_pair, run_metadata
+from .storage import (check_pair_record, detect_algo, follows_pairing_rule, load_pair, pair_record_path,
+                      run_metadata)
 
 __all__ = ["SB3Policy"]
 
@@ -31,31 +34,48 @@ class SB3Policy:
 
     @classmethod
     def load(cls, model_path, vecnormalize_path=None, name=None, algo=None):
-        """Load a model file and, explicitly given, a statistics file (``None``: raw
-        observations — only for models trained without ``VecNormalize``)."""
-        algo = algo or detect_algo(model_path)
-        model = algo_class(algo).load(model_path, device="cpu")
+        """Load the model file and the statistics file named (``None``: raw observations —
+        only for models trained without ``VecNormalize``), any SB3 checkpoint whatever its name
+        (``model.save("sac.zip")``).
+
+        The files are loaded as named, so they must come from a trusted source (they are
+        pickles); when the model has a hash record (:func:`~.storage.pair_record_path`, saved
+        with the pairs of ``train.py``), the files are compared with it first and statistics of
+        another model are refused with a ValueError.
+        """
+        model_path = Path(model_path)
+        algo = algo or detect_algo(model_path)  # (reads the zip's JSON, unpickles nothing)
+        zbytes = model_path.read_bytes()
+        pbytes = None if vecnormalize_path is None else Path(vecnormalize_path).read_bytes()
+        if pair_record_path(model_path).is_file():
+            files = {"model": (model_path, zbytes)}
+            if pbytes is not None:
+                files["vecnormalize"] = (Path(vecnormalize_path), pbytes)
+            check_pair_record(model_path, files)
+        model = algo_class(algo).load(io.BytesIO(zbytes), device="cpu")
         vn = None
-        if vecnormalize_path is not None:
-            with open(vecnormalize_path, "rb") as fh:
-                vn = pickle.load(fh)
+        if pbytes is not None:
+            vn = pickle.loads(pbytes)
             vn.training = False
             vn.norm_reward = False
-        pol = cls(model, vn, name)
+        pol = cls(model, vn, name or algo.upper())
         pol.source = str(model_path)
+        pol.meta = run_metadata(model_path) if follows_pairing_rule(model_path) else {}
         return pol
 
     @classmethod
-    def from_run(cls, path, env_id=None, name=None):
+    def from_run(cls, path, env_id=None, name=None, *, trust_pickles=False):
         """Load a saved policy with the statistics that belong to it (:func:`load_pair`).
 
         ``path`` is a run directory, a ``latest`` pointer or a model ``.zip``; any SB3
         algorithm (:func:`detect_algo`). Refuses a model without its statistics, statistics of
         another model and, when ``env_id`` is given, a model trained on another environment
-        (recorded ``env_id`` of the run, or observation/action spaces that differ).
+        (recorded ``env_id`` of the run, or observation/action spaces that differ). The files
+        are compared with their hash record before they are unpickled; files without one are
+        refused unless ``trust_pickles`` (:func:`~.storage.load_pair`).
         """
         env_id = None if env_id is None else registry.task(env_id).id
-        model, vn, info = load_pair(path)
+        model, vn, info = load_pair(path, trust_pickles=trust_pickles)
         vn.training = False
         vn.norm_reward = False
         pol = cls(model, vn, name or info["algo"].upper())

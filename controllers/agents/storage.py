@@ -15,6 +15,15 @@ statistics and in the replay buffer (attribute ``model_sha256``), so that :func:
 refuse files that belong to another model. A policy is never loaded from a run without its
 statistics: it would silently act on unnormalised observations.
 
+Model files and statistics are pickles: unpickling one runs any code it holds, so they are to be
+loaded only from trusted sources. :func:`save_pair` therefore also writes a small JSON record of
+the pair's SHA-256 (:func:`pair_record_path`: ``model.zip`` <-> ``model.pair.json``), and
+:func:`load_pair` compares the files with it (:func:`check_pair_record`) *before* anything is
+unpickled; a pair without a record (saved by an earlier version: then the ``files`` digests of
+the run's ``summary.json`` serve, where they cover the files) is refused with
+:class:`UnrecordedPickle` unless the caller trusts it (``trust_pickles=True``, on the command
+lines ``--trust-pickles``).
+
 Run directories made by ``train.py`` are named ``<env>__<algo>__s<seed>__<YYYYmmdd-HHMMSS>`` and
 ``<env>__<algo>/latest`` points at the last one that saved a model (a symlink, or a one-line
 text file holding the relative path where symlinks are not available);
@@ -33,14 +42,15 @@ import re
 import zipfile
 from pathlib import Path
 
-from flapenv.jsonio import write_atomic
+from flapenv.jsonio import dumps, write_atomic
 
 from .builders import algo_class
 
 __all__ = ["RUNS", "RUN_FILES", "RUN_NAME_RE", "RunError", "RunLocked", "run_name", "latest_pointer",
            "point_latest", "read_pointer", "resolve_model_path", "run_dir_of", "run_metadata", "PAIRING",
            "sha256", "vecnormalize_path", "replay_buffer_path", "save_pair", "detect_algo", "load_pair",
-           "policy_digest", "acquire_lock", "existing_run_files"]
+           "policy_digest", "acquire_lock", "existing_run_files", "pair_record_path", "check_pair_record",
+           "UnrecordedPickle", "follows_pairing_rule"]
 
 RUNS = Path("runs")  # where runs without --out go
 #: files whose presence means a directory holds a run
@@ -175,6 +185,93 @@ def vecnormalize_path(model_path) -> Path:
     return p.with_name(name)
 
 
+def follows_pairing_rule(model_path) -> bool:
+    """Whether a model file is named by the pairing rule (a run's model, best model or
+    checkpoint), i.e. whether its run's files describe it."""
+    try:
+        vecnormalize_path(model_path)
+    except ValueError:
+        return False
+    return True
+
+
+def pair_record_path(model_path) -> Path:
+    """The JSON record of the SHA-256 of a saved pair (``<stem>.zip`` <-> ``<stem>.pair.json``)."""
+    p = Path(model_path)
+    return p.with_name(f"{_stem(p)}.pair.json")
+
+
+class UnrecordedPickle(ValueError):
+    """Pickled files with no record of their SHA-256 to check before unpickling them."""
+
+
+_ROLE = {"model": "model", "vecnormalize": "statistics", "replay_buffer": "replay buffer"}
+
+
+def check_pair_record(model_path, files, *, trust_pickles=False) -> str:
+    """Compare files about to be unpickled with the record saved with their model, before any
+    of them is unpickled.
+
+    Parameters
+    ----------
+    model_path : path-like
+        The model ``.zip``.
+    files : dict
+        ``{role: (path, bytes)}`` for the roles ``"model"``, ``"vecnormalize"`` and
+        ``"replay_buffer"`` that will be loaded (the bytes that will be unpickled).
+    trust_pickles : bool
+        Accept files that have no record (never files that contradict one).
+
+    Returns
+    -------
+    str
+        How they were checked: ``"record"`` (:func:`pair_record_path`), ``"summary"`` (the
+        ``files`` digests of the run's ``summary.json``) or ``"trusted"`` (no record).
+
+    Raises
+    ------
+    ValueError
+        A file whose SHA-256 is not the recorded one ("... belongs to another model ...").
+    UnrecordedPickle
+        No record covers the files and ``trust_pickles`` is false.
+    """
+    mp = Path(model_path)
+    digests = {role: sha256(data) for role, (_, data) in files.items()}
+    rp = pair_record_path(mp)
+    record = _read_json(rp) if rp.is_file() else None
+    if isinstance(record, dict):
+        for role, (path, _) in files.items():
+            want = record.get(f"{role}_sha256")
+            if want == digests[role]:
+                continue
+            if role == "model":
+                raise ValueError(f"{path} is not the model recorded in {rp} (its SHA-256 differs): changed after it "
+                                 f"was saved; refusing to load it")
+            if want is None:
+                raise ValueError(f"{path} belongs to another model than {mp}: {rp} records no {_ROLE[role]} with it")
+            raise ValueError(f"{path} belongs to another model than {mp} (its SHA-256 is not the one recorded in "
+                             f"{rp}); refusing to load it")
+        return "record"
+    run = run_dir_of(mp)
+    summary = _read_json(run / "summary.json") if follows_pairing_rule(mp) else None
+    known = summary.get("files") if isinstance(summary, dict) else None
+    if isinstance(known, dict):
+        names = {role: os.path.relpath(Path(path).resolve(), run.resolve()) for role, (path, _) in files.items()}
+        if all(names[role] in known for role in files):
+            for role, (path, _) in files.items():
+                if known[names[role]] != digests[role]:
+                    raise ValueError(f"{path} belongs to another model than {mp} (its SHA-256 is not the one "
+                                     f"{run / 'summary.json'} records); refusing to load it")
+            return "summary"
+    if trust_pickles:
+        return "trusted"
+    raise UnrecordedPickle(
+        f"{mp} has no record of its files' SHA-256 ({rp.name}, saved with every model since this version), so "
+        f"{', '.join(str(p) for p, _ in files.values())} cannot be checked before they are unpickled. Model and "
+        f"statistics files are pickles that can run any code they hold: if you trust where they came from, load "
+        f"them with --trust-pickles (trust_pickles=True)")
+
+
 def replay_buffer_path(model_path) -> Path:
     """The replay buffer saved with a model (``model.zip`` <-> ``replay_buffer.pkl``,
     ``<stem>.zip`` <-> ``<stem>_replay_buffer.pkl``)."""
@@ -201,17 +298,24 @@ def _tagged_pickle(obj, digest):
 def save_pair(model, vecnormalize, model_path, *, write=write_atomic, replay_buffer=False):
     """Save a model and its statistics atomically, the statistics tagged with the model's
     SHA-256; with ``replay_buffer`` (off-policy models) also the replay buffer, tagged alike.
-    Returns ``(model_sha256, vecnormalize_sha256)``."""
+    The SHA-256 of every file are also written to :func:`pair_record_path` (last), so that
+    :func:`load_pair` can check them before unpickling. Returns ``(model_sha256,
+    vecnormalize_sha256)``."""
     model_path = Path(model_path)
     buf = io.BytesIO()
     model.save(buf)
     zbytes = buf.getvalue()
     digest = sha256(zbytes)
     pbytes = _tagged_pickle(vecnormalize, digest)
+    record = {"model": model_path.name, "model_sha256": digest, "vecnormalize": vecnormalize_path(model_path).name,
+              "vecnormalize_sha256": sha256(pbytes)}
     if replay_buffer and getattr(model, "replay_buffer", None) is not None:
-        write(replay_buffer_path(model_path), _tagged_pickle(model.replay_buffer, digest))
+        rbytes = _tagged_pickle(model.replay_buffer, digest)
+        record.update(replay_buffer=replay_buffer_path(model_path).name, replay_buffer_sha256=sha256(rbytes))
+        write(replay_buffer_path(model_path), rbytes)
     write(vecnormalize_path(model_path), pbytes)
     write(model_path, zbytes)
+    write(pair_record_path(model_path), dumps(record) + "\n")
     return digest, sha256(pbytes)
 
 
@@ -227,7 +331,7 @@ def detect_algo(model_path) -> str:
     """The SB3 algorithm of a saved model, lower case: the run's ``algo`` (``progress.json`` /
     ``summary.json``) when the model belongs to a run, else read from the model file (its
     policy class and the hyper-parameters only that algorithm stores)."""
-    algo = run_metadata(model_path).get("algo")
+    algo = run_metadata(model_path).get("algo") if follows_pairing_rule(model_path) else None
     if algo:
         return str(algo)
     data = _zip_data(model_path)
@@ -242,7 +346,7 @@ def detect_algo(model_path) -> str:
                      f"{module or 'nowhere'}); supported: PPO, A2C, SAC, TD3, DDPG")
 
 
-def load_pair(path, *, env=None, algo=None, replay_buffer=False, **load_kwargs):
+def load_pair(path, *, env=None, algo=None, replay_buffer=False, trust_pickles=False, **load_kwargs):
     """Load a saved model and the statistics that belong to it.
 
     Parameters
@@ -256,11 +360,15 @@ def load_pair(path, *, env=None, algo=None, replay_buffer=False, **load_kwargs):
     replay_buffer : bool
         Also load the replay buffer saved beside the model, when there is one and it is
         tagged with this model (``info["replay_buffer"]``: its path, or None).
+    trust_pickles : bool
+        Load files that have no record of their SHA-256 (:func:`check_pair_record`): only
+        for files from a trusted source (they are pickles).
 
     Returns
     -------
     model, vecnormalize, info
-        ``info`` holds the algorithm and the paths and SHA-256 of the files.
+        ``info`` holds the algorithm, the paths and SHA-256 of the files and how they were
+        checked (``"checked"``: ``"record"``, ``"summary"`` or ``"trusted"``).
 
     Raises
     ------
@@ -269,6 +377,8 @@ def load_pair(path, *, env=None, algo=None, replay_buffer=False, **load_kwargs):
     ValueError
         The statistics (or the replay buffer) are tagged with another model's SHA-256, or the
         model file is not an SB3 model.
+    UnrecordedPickle
+        (a ValueError) No record of the files' SHA-256 and not ``trust_pickles``.
     """
     mp = resolve_model_path(path)
     vp = vecnormalize_path(mp)
@@ -276,18 +386,24 @@ def load_pair(path, *, env=None, algo=None, replay_buffer=False, **load_kwargs):
         raise FileNotFoundError(
             f"{mp} has no VecNormalize statistics: expected {vp} ({PAIRING}); without them the policy "
             f"would act on unnormalised observations")
-    algo = algo or detect_algo(mp)
+    algo = algo or detect_algo(mp)  # (reads the zip's JSON, unpickles nothing)
     zbytes, pbytes = mp.read_bytes(), vp.read_bytes()
+    rp = replay_buffer_path(mp)
+    rbytes = rp.read_bytes() if replay_buffer and rp.is_file() else None
+    files = {"model": (mp, zbytes), "vecnormalize": (vp, pbytes)}
+    if rbytes is not None:
+        files["replay_buffer"] = (rp, rbytes)
+    checked = check_pair_record(mp, files, trust_pickles=trust_pickles)  # before anything is unpickled
     vn = pickle.loads(pbytes)
     tag = vars(vn).get("model_sha256")  # (getattr recurses on an unpickled VecEnvWrapper lacking venv)
     if tag is not None and tag != sha256(zbytes):
         raise ValueError(f"{vp} belongs to another model than {mp} (its model_sha256 does not match)")
     model = algo_class(algo).load(io.BytesIO(zbytes), env=env, device="cpu", **load_kwargs)
     info = {"algo": algo, "model": str(mp), "model_sha256": sha256(zbytes), "vecnormalize": str(vp),
-            "vecnormalize_sha256": sha256(pbytes), "tagged": tag is not None, "replay_buffer": None}
-    rp = replay_buffer_path(mp)
-    if replay_buffer and hasattr(model, "replay_buffer") and rp.is_file():
-        rb = pickle.loads(rp.read_bytes())
+            "vecnormalize_sha256": sha256(pbytes), "tagged": tag is not None, "replay_buffer": None,
+            "checked": checked}
+    if rbytes is not None and hasattr(model, "replay_buffer"):
+        rb = pickle.loads(rbytes)
         rtag = vars(rb).pop("model_sha256", None)
         if rtag != sha256(zbytes):
             raise ValueError(f"{rp} belongs to another model than {mp} (its model_sha256 does not match)")

@@ -15,8 +15,47 @@ from scipy.stats import t as student_t
 import flapenv  # noqa: F401  (registers the ids)
 from flapenv.envs.control import ControlModel
 
-__all__ = ["evaluate_controller", "wilson_interval", "t_interval", "pool_runs", "POOLED", "CONSTRAINT_KEYS",
+__all__ = ["PolicyError", "policy_actions", "evaluate_controller", "wilson_interval", "t_interval", "pool_runs", "POOLED", "CONSTRAINT_KEYS",
            "steady_state_deviation"]
+
+
+class PolicyError(ValueError):
+    """A policy that failed while acting: its ``predict`` raised, or returned actions that are
+    not finite or not of the action shape. The message names the policy and what it returned."""
+
+
+def _show(v, most=60):
+    text = repr(v)
+    return text if len(text) <= most else text[:most] + "..."
+
+
+def policy_actions(policy, obs, n_action, *, name=None):
+    """The actions of ``policy.predict(obs, deterministic=True)`` for a batch of ``n =
+    len(obs)`` observations, as a float64 ``(n, n_action)`` array, checked: ``predict`` must
+    return ``(actions, state)`` with finite actions of shape ``(n, n_action)`` (or
+    ``(n_action,)`` when ``n`` is 1). Raises :class:`PolicyError` naming the policy (``name``,
+    else its ``name`` attribute or class) and what it returned; an exception ``predict``
+    raises becomes one too."""
+    who = name or getattr(policy, "name", None) or type(policy).__name__
+    n = len(obs)
+    try:
+        out = policy.predict(obs, deterministic=True)
+    except Exception as exc:  # the policy's own code: report it as the policy's failure
+        raise PolicyError(f"{who}: predict() raised {type(exc).__name__}: {exc}") from exc
+    if not (isinstance(out, tuple) and len(out) == 2):
+        raise PolicyError(f"{who}: predict() must return (actions, state), got {type(out).__name__} {_show(out)}")
+    try:
+        a = np.asarray(out[0], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise PolicyError(f"{who}: predict() returned actions that are not numbers: {_show(out[0])}") from None
+    if a.shape != (n, n_action) and not (n == 1 and a.shape == (n_action,)):
+        raise PolicyError(f"{who}: predict() returned actions of shape {a.shape} for {n} observation(s); expected "
+                          f"({n}, {n_action}): one action of {n_action} components per observation")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        raise PolicyError(f"{who}: predict() returned non-finite actions ({int(bad.sum())} of {a.size} components "
+                          f"NaN or inf, e.g. {a[bad].flat[0]!r}); actions must be finite numbers in [-1, 1]")
+    return a.reshape(n, n_action)
 
 
 def wilson_interval(successes, n, confidence=0.95):
@@ -42,7 +81,7 @@ def t_interval(values, confidence=0.95):
 
 
 def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=None, near=0.5,
-                        max_episode_steps=None, record=0):
+                        max_episode_steps=None, record=0, name=None):
     """Run ``n_episodes`` seeded episodes (one batched vector env, member ``i`` seeded
     ``seed + i``) of ``policy`` (any object with ``predict(obs, deterministic=True)``
     returning ``(actions, state)`` for a batch of observations) and summarise them.
@@ -61,7 +100,10 @@ def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=No
 
     A policy with a ``check_compatible(observation_space, action_space, env_id)`` method (e.g.
     :class:`controllers.rl.SB3Policy`) is checked against the environment first: a model
-    trained on another environment is refused with a ValueError naming the mismatch.
+    trained on another environment is refused with a ValueError naming the mismatch. A policy
+    whose ``predict`` raises or returns non-finite or wrongly shaped actions ends the
+    evaluation with a :class:`PolicyError` naming it (``name``) and what it returned
+    (:func:`policy_actions`).
 
     The deviation cost and the decision interval are those of the env's
     :class:`~flapenv.envs.control.ControlModel`.
@@ -90,28 +132,29 @@ def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=No
     worst = np.full(n_episodes, np.inf)
     traj = []
     final_dev = np.zeros((n_episodes, model.n_state))
-    for k in range(steps):
-        act, _ = policy.predict(obs, deterministic=True)
-        act = np.asarray(act, dtype=np.float64).reshape(n_episodes, -1)
-        obs, rew, term, trunc, info = venv.step(act)
-        dev = info["deviation"]
-        if "final_info" in info:  # same-step autoreset: a finished member's info is the new episode's
-            done = info["_final_info"]
-            dev = np.where(done[:, None], info["final_info"]["deviation"], dev)
-        margin = info["constraint_margin"]  # stepped keys belong to the step just taken
-        worst = np.where(alive, np.minimum(worst, margin.min(axis=-1)), worst)
-        violations += np.where(alive, info["constraint_violation"], 0.0)
-        q = np.sum(weights * (dev / scale) ** 2, axis=-1)
-        a = np.clip(act, -1, 1)
-        cost += np.where(alive, q, 0.0)
-        effort += np.where(alive, np.mean(a * a, axis=-1), 0.0)
-        count += alive
-        t_in += np.where(alive & ~term, dt, 0.0)
-        if record:
-            traj.append(np.where(alive[:record, None], dev[:record], np.nan))
-        final_dev = np.where(alive[:, None], dev, final_dev)
-        alive &= ~term
-    venv.close()
+    try:
+        for k in range(steps):
+            act = policy_actions(policy, obs, model.n_action, name=name)
+            obs, rew, term, trunc, info = venv.step(act)
+            dev = info["deviation"]
+            if "final_info" in info:  # same-step autoreset: a finished member's info is the new episode's
+                done = info["_final_info"]
+                dev = np.where(done[:, None], info["final_info"]["deviation"], dev)
+            margin = info["constraint_margin"]  # stepped keys belong to the step just taken
+            worst = np.where(alive, np.minimum(worst, margin.min(axis=-1)), worst)
+            violations += np.where(alive, info["constraint_violation"], 0.0)
+            q = np.sum(weights * (dev / scale) ** 2, axis=-1)
+            a = np.clip(act, -1, 1)
+            cost += np.where(alive, q, 0.0)
+            effort += np.where(alive, np.mean(a * a, axis=-1), 0.0)
+            count += alive
+            t_in += np.where(alive & ~term, dt, 0.0)
+            if record:
+                traj.append(np.where(alive[:record, None], dev[:record], np.nan))
+            final_dev = np.where(alive[:, None], dev, final_dev)
+            alive &= ~term
+    finally:
+        venv.close()
     dist = np.sqrt(np.sum(weights * (final_dev / scale) ** 2, axis=-1))
     success = alive & (dist <= near)
     out = {

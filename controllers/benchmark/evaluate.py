@@ -26,6 +26,22 @@ Success: the flier stays inside the envelope for the whole episode and ends near
 the reward's weighted deviation ``sqrt(Σ wᵢ (δxᵢ/sᵢ)²) ≤ near`` at the last decision (default
 0.5, the size of the default initial perturbation).
 
+Agents: saved stable-baselines3 models and their ``VecNormalize`` statistics are pickles, which
+can run any code when loaded: load them only from sources you trust. A model saved by
+``train.py`` is loaded with the statistics saved with it, after both files are compared with the
+SHA-256 record written beside them (``model.pair.json``), before either is unpickled; a pair
+without a record (an earlier version's) is refused unless ``--trust-pickles``. Any other SB3
+checkpoint, whatever its file name (``model.save("sac.zip")``), is loaded as named: with its
+statistics ``--vecnormalize PATH``, or ``--no-normalize`` for a model trained without them (the
+output says so). ``examples/sb3_factory.py`` shows the ``module:factory`` way.
+
+Exit status: 0 done; 2 a bad command line or an agent that cannot be loaded (its module or
+factory raised, it returns no ``predict``-policy, its files fail their hash record, its env is
+ambiguous), before any evaluation starts; 1 evaluated, but a policy failed while acting (its
+``predict`` raised or returned non-finite or wrongly shaped actions): its rows are marked
+``failed`` (in the table and as ``"failed": message`` in the JSON) and the other rows are
+reported as usual.
+
 Confidence intervals (95 %): over the episodes of one policy, the Wilson score interval for the
 success rate and Student's t interval for the mean cost and the mean time in the envelope; when
 several training runs (seeds) of one algorithm on one env are given, the t interval over the
@@ -48,7 +64,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import flapenv  # noqa: F401  (registers the ids)
-from flapenv.registry import TASKS
+from flapenv.registry import TASKS, alias_of
 from flapenv.registry import task as task_spec
 from flapenv.envs.control import ControlModel, as_control_model
 
@@ -57,8 +73,10 @@ from .. import registry as controllers
 from ..designs.averaged import averaged_design
 from ..designs.linear import closed_loop_monodromy, floquet_lqr, task_weights
 from ..agents.policy import SB3Policy
-from ..agents.storage import latest_pointer
-from .episodes import CONSTRAINT_KEYS, POOLED, evaluate_controller, pool_runs, t_interval, wilson_interval
+from ..agents.storage import (PAIRING, follows_pairing_rule, latest_pointer, resolve_model_path,
+                              vecnormalize_path)
+from .episodes import (CONSTRAINT_KEYS, POOLED, PolicyError, evaluate_controller, pool_runs, t_interval,
+                       wilson_interval)
 from .gain_sweep import averaged_gain_sweep
 
 __all__ = ["evaluate_controller", "wilson_interval", "t_interval", "pool_runs", "load_agent", "default_agents",
@@ -139,7 +157,8 @@ def summary_table(data, scenarios=None):
     for env_id, rows in res.items():
         for key, r in rows.items():
             per = [r if sc == "nominal" else r.get(sc) for sc in scen]
-            succ = " / ".join("—" if d is None else f"{100 * d['success_rate']:.0f}" for d in per) + " %"
+            succ = " / ".join("—" if d is None else "failed" if d.get("success_rate") is None
+                              else f"{100 * d['success_rate']:.0f}" for d in per) + " %"
             lines.append(f"| {alias.get(env_id, env_id)} | {names.get(key, key.replace('_', ' '))} | {succ} | "
                          f"{' / '.join(cell(d, 'mean_cost', '.3g') for d in per)} | "
                          f"{' / '.join(cell(d, 'violation_rate', '.3f') for d in per)} |")
@@ -156,65 +175,164 @@ CONTROLLERS = (*controllers.names("classical"), "agents")
 _FACTORY_RE = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*")
 
 
-def _env_of(policy, env_ids):
-    """The env an SB3 policy belongs to: its run's ``env_id``, else the only env of
-    ``env_ids`` whose spaces it fits (None when it fits none)."""
-    env_id = policy.meta.get("env_id")
-    if env_id:
-        return env_id
+class AgentError(ValueError):
+    """An ``--agent`` that cannot be loaded: its module or factory failed, it returns no
+    ``predict``-policy, or the env it belongs to cannot be told (exit 2)."""
+
+
+def split_agent_spec(spec):
+    """``[LABEL=][ENV:]TARGET`` -> ``(label, env alias or None, target)``.
+
+    ``ENV:`` is a task alias or full id of :data:`flapenv.registry.TASKS` (``hawkmoth_altitude:``,
+    ``flapenv/HawkmothAltitude-v0:``): the env the agent was trained on, for a model whose run
+    records none and whose spaces fit several tasks. A prefix that is not a task is part of the
+    target (``module:factory``), and so is anything of an existing path."""
+    label, _, rest = spec.rpartition("=") if "=" in spec and not Path(spec).exists() else ("", "", spec)
+    head, colon, tail = rest.partition(":")
+    env = None
+    if colon and tail and not Path(rest).exists():
+        try:
+            env = task_spec(head).alias
+            rest = tail
+        except ValueError:
+            env = None
+    return label, env, rest
+
+
+def _fits(policy, env_ids):
+    """The envs of ``env_ids`` whose spaces an SB3 policy fits."""
     fits = []
     for e in env_ids:
-        env = gym.make(e)
         try:
-            policy.check_compatible(env.observation_space, env.action_space, e)
+            policy.check_compatible(*_spaces(e), e)
             fits.append(e)
         except ValueError:
             pass
-        finally:
-            env.close()
-    return fits[0] if len(fits) == 1 else None
+    return fits
 
 
-def load_agent(spec, env_ids):
+def _factory(target):
+    mod_name, _, attr = target.partition(":")
+    try:
+        obj = importlib.import_module(mod_name)
+    except Exception as exc:  # ImportError, or whatever the module raises while it is imported
+        raise AgentError(f"cannot import {mod_name}: {type(exc).__name__}: {exc}") from None
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise AgentError(f"{mod_name} has no {attr}") from None
+    if not callable(obj):
+        raise AgentError(f"{target} is not callable")
+    return obj
+
+
+def _call_factory(factory, target, env_id):
+    try:
+        takes_env = len(inspect.signature(factory).parameters) > 0
+    except (TypeError, ValueError):
+        takes_env = True
+    try:
+        pol = factory(env_id) if takes_env else factory()
+    except Exception as exc:  # the user's code: name it and what it raised
+        raise AgentError(f"{target}({env_id!r}) raised {type(exc).__name__}: {exc}") from None
+    if not callable(getattr(pol, "predict", None)):
+        raise AgentError(f"{target}({env_id!r}) returned {type(pol).__name__} {pol!r:.60}, which has no "
+                         f"predict(obs, deterministic=True)")
+    return pol
+
+
+def _load_sb3(target, vecnormalize=None, no_normalize=False, trust_pickles=False):
+    """An SB3 model as a policy, and a note for the output (or None): with the statistics paired
+    with it (checked against its hash record), the statistics named, or none."""
+    if vecnormalize is not None and no_normalize:
+        raise AgentError("--vecnormalize and --no-normalize exclude each other")
+    mp = resolve_model_path(target)
+    if vecnormalize is None and not no_normalize:
+        if not follows_pairing_rule(mp):
+            raise FileNotFoundError(
+                f"{mp} has no statistics paired with it by name ({PAIRING}): name them with --vecnormalize PATH, "
+                f"or give --no-normalize for a model trained without VecNormalize")
+        return SB3Policy.from_run(mp, trust_pickles=trust_pickles), None
+    if no_normalize:
+        if follows_pairing_rule(mp) and vecnormalize_path(mp).is_file():
+            raise AgentError(f"{mp} was saved with the statistics {vecnormalize_path(mp)}: with --no-normalize it "
+                             f"would act on unnormalised observations; leave --no-normalize out")
+        pol = SB3Policy.load(mp)
+        return pol, (f"{pol.name} of {mp} acts on raw observations (--no-normalize: a model trained without "
+                     f"VecNormalize statistics)")
+    pol = SB3Policy.load(mp, vecnormalize)
+    return pol, f"{pol.name} of {mp} normalises its observations with {vecnormalize} (--vecnormalize)"
+
+
+def load_agent(spec, env_ids, *, vecnormalize=None, no_normalize=False, trust_pickles=False):
     """The policies an ``--agent`` spec names, as ``[(env_id, label, policy), ...]``.
 
-    ``spec`` is ``[LABEL=]PATH`` — a run directory, a ``latest`` pointer, or a model ``.zip`` of
-    any stable-baselines3 algorithm (the algorithm read from the run or the model file; the
-    ``VecNormalize`` statistics paired with the model are loaded, a model without them is
-    refused) — or ``[LABEL=]module:factory``, where ``factory(env_id)`` (or ``factory()``)
+    ``spec`` is ``[LABEL=][ENV:]PATH`` — a run directory, a ``latest`` pointer, or a model
+    ``.zip`` of any stable-baselines3 algorithm (the algorithm read from the run or the model
+    file) — or ``[LABEL=][ENV:]module:factory``, where ``factory(env_id)`` (or ``factory()``)
     returns an object with ``predict(obs, deterministic=True) -> (actions, state)`` for a batch of
-    observations; it is evaluated on every env of ``env_ids``. Labels default to the algorithm
-    name (``PPO``, ``SAC``, ...) or the factory's ``name`` attribute or ``module:factory``.
+    observations; it is evaluated on every env of ``env_ids`` (with ``ENV:``, on that one).
+    Labels default to the algorithm name (``PPO``, ``SAC``, ...) or the factory's ``name``
+    attribute or ``module:factory``.
 
-    Raises FileNotFoundError / ValueError / ImportError / AttributeError / TypeError naming the
-    problem; an SB3 agent trained on an env outside ``env_ids`` gives ``[]``.
+    A model is loaded with the ``VecNormalize`` statistics paired with it by name, after both
+    files are compared with the hash record saved with them (a pair without a record is refused
+    unless ``trust_pickles``: they are pickles, which can run code when loaded); or, for any SB3
+    checkpoint whatever its name, with the statistics file ``vecnormalize``, or none
+    (``no_normalize``: a model trained without statistics).
+
+    The env of an SB3 model: ``ENV:``, else the ``env_id`` its run records, else the only env of
+    ``env_ids`` whose spaces it fits.
+
+    Raises FileNotFoundError / ValueError (:class:`AgentError`, :class:`UnrecordedPickle`) /
+    TypeError naming the problem — among them a model whose env cannot be told (its spaces fit
+    several of ``env_ids``: name it with ``ENV:``); an agent of an env outside ``env_ids`` gives
+    ``[]``.
     """
-    label, _, target = spec.rpartition("=") if "=" in spec and not Path(spec).exists() else ("", "", spec)
+    return _load_agent(spec, env_ids, vecnormalize=vecnormalize, no_normalize=no_normalize,
+                       trust_pickles=trust_pickles)[0]
+
+
+def _load_agent(spec, env_ids, *, vecnormalize=None, no_normalize=False, trust_pickles=False):
+    """:func:`load_agent`, and a note for the output (why it is left out, how it was loaded) or None."""
+    label, env, target = split_agent_spec(spec)
+    pinned = None if env is None else task_spec(env).id
+    aliases = ", ".join(alias_of(e) for e in env_ids)
     if _FACTORY_RE.fullmatch(target) and not Path(target).exists():
-        mod_name, _, attr = target.partition(":")
-        obj = importlib.import_module(mod_name)
-        for part in attr.split("."):
-            obj = getattr(obj, part)
-        if not callable(obj):
-            raise TypeError(f"{target} is not callable")
-        try:
-            takes_env = len(inspect.signature(obj).parameters) > 0
-        except (TypeError, ValueError):
-            takes_env = True
+        wanted = env_ids if pinned is None else [e for e in env_ids if e == pinned]
+        if not wanted:
+            return [], f"for {env}, which is not among --env {aliases}; left out"
+        factory = _factory(target)
         out = []
-        for e in env_ids:
-            pol = obj(e) if takes_env else obj()
-            if not callable(getattr(pol, "predict", None)):
-                raise TypeError(f"{target}({e!r}) returned {type(pol).__name__}, which has no predict(obs, deterministic=True)")
+        for e in wanted:
+            pol = _call_factory(factory, target, e)
             out.append((e, label or getattr(pol, "name", None) or target, pol))
-        return out
-    pol = SB3Policy.from_run(target)
-    env_id = _env_of(pol, env_ids)
-    if env_id is None or env_id not in env_ids:
-        return []
+        return out, None
+    pol, note = _load_sb3(target, vecnormalize, no_normalize, trust_pickles)
+    recorded = pol.meta.get("env_id")
+    if pinned is not None:
+        if recorded and recorded != pinned:
+            raise AgentError(f"{pol.source} was trained on {recorded} (its run's summary), not on {pinned}")
+        env_id = pinned
+    elif recorded:
+        env_id = recorded
+    else:
+        fits = _fits(pol, env_ids)
+        if not fits:
+            return [], f"its observation and action shapes fit none of --env {aliases}; left out"
+        if len(fits) > 1:
+            named = ", ".join(alias_of(e) for e in fits)
+            raise AgentError(
+                f"the env of {pol.source} is ambiguous: its run records none and its spaces fit {named}; name the "
+                f"one it was trained on with an ENV: prefix, e.g. --agent {label + '=' if label else ''}"
+                f"{alias_of(fits[0])}:{target}, or evaluate a single --env")
+        env_id = fits[0]
+    if env_id not in env_ids:
+        return [], f"trained on {env_id}, which is not among --env {aliases}; left out"
     pol.check_compatible(*_spaces(env_id), env_id)
     pol.name = label or pol.name
-    return [(env_id, pol.name, pol)]
+    return [(env_id, pol.name, pol)], note
 
 
 def _expand_agents(specs):
@@ -223,12 +341,14 @@ def _expand_agents(specs):
     path, or matches nothing, is kept as it is (and refused later if it is not an agent)."""
     out = []
     for spec in specs:
-        label, eq, target = spec.rpartition("=") if "=" in spec and not Path(spec).exists() else ("", "", spec)
+        label, env, target = split_agent_spec(spec)
+        prefix = (f"{label}=" if label else "") + (f"{env}:" if env else "")
         matches = sorted(glob.glob(target)) if glob.has_magic(target) and not Path(target).exists() else []
-        out += [f"{label}{eq}{m}" for m in matches] or [spec]
+        out += [f"{prefix}{m}" for m in matches] or [spec]
     return out
 
 
+@functools.lru_cache(maxsize=None)
 def _spaces(env_id):
     env = gym.make(env_id)
     try:
@@ -237,11 +357,11 @@ def _spaces(env_id):
         env.close()
 
 
-def default_agents(alias, runs):
+def default_agents(alias, runs, *, trust_pickles=False):
     """The latest saved run of each trained controller (:func:`controllers.registry.names`
     ``("trained")``) on env ``alias``: ``<runs>/<alias>__<algo>/latest``. Returns
     ``[(label, policy), ...]``; raises like :func:`load_agent` for a run it cannot evaluate
-    faithfully (no statistics, another env)."""
+    faithfully (no statistics, another env, no hash record and not ``trust_pickles``)."""
     env_id = task_spec(alias).id
     out = []
     for algo in controllers.names("trained"):
@@ -249,7 +369,7 @@ def default_agents(alias, runs):
         if not (ptr.is_symlink() or ptr.exists()):  # train.py names runs of ids without an alias by the id
             ptr = latest_pointer(runs, env_id.replace("/", "_"), algo)
         if ptr.is_symlink() or ptr.exists():
-            pol = controllers.controller(algo).load(ptr, env_id=env_id)
+            pol = controllers.controller(algo).load(ptr, env_id=env_id, trust_pickles=trust_pickles)
             out.append((pol.name, pol))
     return out
 
@@ -274,19 +394,31 @@ def build_parser():
                            f"{cli.EPISODE_SEED_STRIDE} s; several seeds are pooled")
     cli.add_episodes(ap, help="seeded episodes per controller, scenario and seed")
     cli.add_episode_seed(ap, default=20_000)
-    cli.add_out(ap, help="directory for the figures (multipliers, trajectories, gain sweep)")
+    cli.add_out(ap, kind="dir", help="directory for the figures (multipliers, trajectories, gain sweep)")
     cli.add_json(ap)
     cli.add_no_progress(ap)
     rows = (*controllers.names("classical"), "agents")  # read now: a controller registered later is a row too
     ap.add_argument("--controllers", nargs="+", default=list(rows), choices=rows,
                     help="which rows to run (default: all): the classical controllers of controllers.registry, "
                          "and the trained agents")
-    ap.add_argument("--agent", action="append", default=None, metavar="[LABEL=]RUN|MODEL.zip|module:factory",
-                    help="an agent to evaluate (repeatable): a train.py run directory or latest pointer or an SB3 "
-                         "model .zip of any algorithm (its VecNormalize statistics required; a quoted pattern such as "
-                         "'runs/hawkmoth__ppo__s*' adds every match), or module:factory "
-                         "returning a predict()-policy; runs of one algorithm on one env are pooled over seeds. "
-                         "Default: <runs>/<env>__<algo>/latest for ppo, sac, td3")
+    ap.add_argument("--agent", action="append", default=None, metavar="[LABEL=][ENV:]RUN|MODEL.zip|module:factory",
+                    help="an agent to evaluate (repeatable): a train.py run directory or latest pointer, or a "
+                         "stable-baselines3 model .zip of any algorithm and any file name (a train.py model is loaded "
+                         "with the VecNormalize statistics saved with it; any other with --vecnormalize or "
+                         "--no-normalize; a quoted pattern such as 'runs/hawkmoth__ppo__s*' adds every match), or "
+                         "module:factory returning a predict()-policy (examples/sb3_factory.py loads an SB3 model). "
+                         "ENV: (a task alias or id, e.g. hawkmoth_altitude:model.zip) names the env a model was "
+                         "trained on when its run records none and its spaces fit several tasks. Runs of one "
+                         "algorithm on one env are pooled over seeds. Default: <runs>/<env>__<algo>/latest for "
+                         "ppo, sac, td3")
+    norm = ap.add_mutually_exclusive_group()
+    norm.add_argument("--vecnormalize", type=Path, metavar="PATH",
+                      help="the VecNormalize statistics (.pkl) of the --agent model, for a model saved outside "
+                           "train.py (loaded as named: a pickle, only from a trusted source)")
+    norm.add_argument("--no-normalize", action="store_true",
+                      help="the --agent models were trained without VecNormalize statistics: they act on raw "
+                           "observations (said in the output)")
+    cli.add_trust_pickles(ap)
     ap.add_argument("--runs", dest="runs", type=Path, default=Path("runs"),
                     help="where train.py keeps its runs (default runs)")
     ap.add_argument("--no-multipliers", action="store_true", help="skip the closed-loop Floquet multiplier analysis")
@@ -294,7 +426,7 @@ def build_parser():
     ap.add_argument("--summary", type=Path, metavar="JSON",
                     help="only print the compact table (success, cost, violation rate per scenario) of a saved --json")
     cli.add_deprecated(ap, "--seed", "--episode-seed", "episode_seed", type=cli.integer_type(0, cli.SEED_MAX))
-    cli.add_deprecated(ap, "--figures", "--out", "out", type=Path)
+    cli.add_deprecated(ap, "--figures", "--out", "out", type=cli.output_type(directory=True))
     return ap
 
 
@@ -307,7 +439,11 @@ def main(argv=None):
             data = json.loads(args.summary.read_text())
         except (OSError, ValueError) as exc:
             ap.error(f"--summary {args.summary}: {exc}")
-        print(summary_table(data))
+        try:
+            table = summary_table(data)
+        except (KeyError, TypeError, AttributeError, ValueError) as exc:
+            ap.error(f"--summary {args.summary}: not a --json file of this tool ({type(exc).__name__}: {exc})")
+        print(table)
         return cli.EXIT_OK
     episode_seeds = [cli.episode_seed(args.episode_seed, s) for s in args.seeds]
     # with --json - the JSON is the output: the tables and notes go to stderr
@@ -315,27 +451,36 @@ def main(argv=None):
     env_ids = [task_spec(a).id for a in args.env]
     ctrl = set(args.controllers)
     agents = {e: {} for e in env_ids}  # env_id -> label -> [policy per run]
+    who = {}  # id(policy) -> how the failure of an agent names it
+    if (args.vecnormalize is not None or args.no_normalize) and not args.agent:
+        ap.error("--vecnormalize / --no-normalize apply to the models of --agent: give --agent MODEL.zip")
     if "agents" in ctrl:  # before the (slow) designs: refuse a bad run at once
         if args.agent:
-            for spec in _expand_agents(args.agent):
+            specs = _expand_agents(args.agent)
+            if args.vecnormalize is not None and len(specs) > 1:
+                ap.error(f"--vecnormalize names the statistics of one model, got {len(specs)} agents")
+            for spec in specs:
                 try:
-                    found = load_agent(spec, env_ids)
-                except (FileNotFoundError, ValueError, ImportError, AttributeError, TypeError) as exc:
-                    ap.error(f"--agent {spec}: {exc}")
-                if not found:
-                    say(f"(--agent {spec}: trained on an env outside --env {' '.join(args.env)}; left out)")
+                    found, note = _load_agent(spec, env_ids, vecnormalize=args.vecnormalize,
+                                              no_normalize=args.no_normalize, trust_pickles=args.trust_pickles)
+                except Exception as exc:  # the agent's files or code: a usage error naming it, no traceback
+                    ap.error(f"--agent {spec}: {_reason(exc)}")
+                if note:
+                    say(f"(--agent {spec}: {note})")
                 for env_id, label, pol in found:
                     agents[env_id].setdefault(label, []).append(pol)
+                    who[id(pol)] = f"--agent {spec}"
         else:
             for alias in args.env:
                 try:
-                    found = default_agents(alias, args.runs)
-                except (FileNotFoundError, ValueError) as exc:
-                    ap.error(f"agent for {alias}: {exc}")
+                    found = default_agents(alias, args.runs, trust_pickles=args.trust_pickles)
+                except Exception as exc:
+                    ap.error(f"agent for {alias}: {_reason(exc)}")
                 if not found:
                     say(f"(no trained agent for {alias}: no {args.runs}/{alias}__<algo>/latest; run train.py first)")
                 for label, pol in found:
                     agents[task_spec(alias).id].setdefault(label, []).append(pol)
+                    who[id(pol)] = f"{label} ({getattr(pol, 'source', None) or alias})"
 
     classical = [c for c in controllers.names("classical") if c in ctrl]
     total = sum((sum(controllers.controller(c).supports(a) for c in classical) + sum(len(v) for v in agents[e].values()))
@@ -367,13 +512,25 @@ def main(argv=None):
                     continue
                 bar.set_description(f"{alias}: {label}, {sc}")
                 per_run, sources = [], []
-                for pol in pols:
-                    for es in episode_seeds:
-                        per_run.append(evaluate_controller(pol, env_id, args.episodes, seed=es,
-                                                           env_kwargs=SCENARIOS[sc][alias],
-                                                           record=1 if sc == "nominal" else 0))
-                        sources.append({"source": getattr(pol, "source", None), "episode_seed": es})
-                        bar.update(1)
+                name = label if len(pols) == 1 else f"{label} ({len(pols)} runs)"
+                try:
+                    for pol in pols:
+                        for es in episode_seeds:
+                            per_run.append(evaluate_controller(pol, env_id, args.episodes, seed=es,
+                                                               env_kwargs=SCENARIOS[sc][alias],
+                                                               record=1 if sc == "nominal" else 0,
+                                                               name=who.get(id(pol), label)))
+                            sources.append({"source": getattr(pol, "source", None), "episode_seed": es})
+                            bar.update(1)
+                except PolicyError as exc:  # this row fails; the others are still evaluated and reported
+                    bar.update(len(pols) * len(episode_seeds) - len(per_run))
+                    failed = {"failed": str(exc)}
+                    if sc == "nominal":
+                        res_env[key].update(failed)
+                    else:
+                        res_env[key][sc] = failed
+                    lines.append((env_id, name, sc, failed))
+                    continue
                 trajs = [r.pop("trajectories", None) for r in per_run]
                 r = pool_runs(per_run)
                 if len(per_run) > 1:
@@ -383,7 +540,6 @@ def main(argv=None):
                     res_env[key]["_trajectory"] = trajs[0]
                 else:
                     res_env[key][sc] = {k: r[k] for k in (*POOLED, *POOLED.values(), *CONSTRAINT_KEYS) if k in r}
-                name = label if len(pols) == 1 else f"{label} ({len(pols)} runs)"
                 lines.append((env_id, name, sc, r))
         results[env_id] = res_env
         if args.out:
@@ -394,7 +550,11 @@ def main(argv=None):
           "| violation rate | worst margin (mean / min) |")
     say("|---|---|---|---|---|---|---|---|---|")
     nan = float("nan")
+    failures = [(env_id, name, sc, r["failed"]) for env_id, name, sc, r in lines if "failed" in r]
     for env_id, name, sc, r in lines:
+        if "failed" in r:
+            say(f"| {env_id} | {name} | {sc} | failed | — | — | — | — | — |")
+            continue
         say(f"| {env_id} | {name} | {sc} | {_pct(r)} | {r['mean_time_in_envelope_s']:.2f} / {r['episode_s']:.2f} | "
               f"{_num(r, 'mean_cost', 'mean_cost_ci95', '.3g')} | {r['mean_effort']:.4f} | "
               f"{r.get('violation_rate', nan):.3f} | {r.get('mean_worst_margin', nan):.2f} / "
@@ -421,7 +581,17 @@ def main(argv=None):
                                    "seed": episode_seeds[0], "episode_seeds": episode_seeds})
         if str(args.json) != "-":
             say(f"\nwrote {args.json}")
-    return cli.EXIT_OK
+    for env_id, name, sc, why in failures:
+        print(f"{ap.prog}: {name} on {env_id}, {sc}: failed: {why}", file=sys.stderr)
+    return cli.EXIT_FAILED if failures else cli.EXIT_OK
+
+
+def _reason(exc):
+    """The message of an exception met while loading an agent (its type too when it is not
+    one of the expected ones)."""
+    if isinstance(exc, (FileNotFoundError, ValueError, ImportError, AttributeError, TypeError)):
+        return str(exc)
+    return f"{type(exc).__name__}: {exc}"
 
 
 def _multipliers(task, cd, sweep=True):

@@ -14,10 +14,20 @@ Examples::
     python -m controllers.video --env bird --out bird.gif                      # Floquet LQR
     python -m controllers.video --env bird_climb --controller mpc --out climb.mp4
     python -m controllers.video --env hawkmoth --agent runs/hawkmoth__ppo/latest --episodes 3 --out moth.gif
+    python -m controllers.video --env bird --agent sac.zip --no-normalize --out sac.gif   # any SB3 checkpoint
+
+Every argument is checked before anything is rendered: the output (a writable ``.gif`` or
+``.mp4``), ``--frames-per-decision`` (a divisor of the task's RK4 steps per decision) and the
+agent (loaded as the evaluator loads it: ``python -m controllers.evaluate --help``; model and
+statistics files are pickles, to be loaded only from trusted sources). Exit status 0, or 2 with
+``prog: error: ...`` for a bad command line and for an agent that cannot be loaded or that fails
+while acting (its ``predict`` raises or returns non-finite or wrongly shaped actions: nothing is
+written).
 """
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 from pathlib import Path
 
@@ -30,26 +40,30 @@ from flapenv.envs.control import ControlModel
 
 from controllers import cli
 from controllers import registry as controllers_registry
-from controllers.benchmark.evaluate import load_agent
+from controllers.benchmark.episodes import PolicyError, policy_actions
+from controllers.benchmark.evaluate import _reason, load_agent
 
 __all__ = ["rollout_frames", "side_by_side", "make_video", "main"]
 
 PROG = "python -m controllers.video"
 #: frames inside each decision by flier (each divides its decision's RK4 steps); other fliers: 1
 FRAMES_PER_DECISION = {"hawkmoth": 5, "bird": 8}
+#: the video formats :func:`make_video` writes (by the file name's extension)
+SUFFIXES = (".gif", ".mp4")
 
 
 def rollout_frames(policy, env_id, *, seed=0, decisions=40, frames_per_decision=4, reset_options=None,
                    label=""):
     """Frames (list of uint8 images) of one episode of ``policy`` (``predict(obs, deterministic)``)
-    and the frame rate."""
+    and the frame rate. A policy whose actions are not finite or not of the action shape raises
+    :class:`~controllers.benchmark.episodes.PolicyError` naming it (``label``)."""
     env = gym.make(registry.task(env_id).id, render_mode="rgb_array_list",
                    render_frames_per_decision=frames_per_decision)
     obs, _ = env.reset(seed=seed, options=reset_options)
     frames = list(env.render())
     for _ in range(decisions):
-        act, _ = policy.predict(obs[None], deterministic=True)
-        obs, _, term, trunc, _ = env.step(np.asarray(act, np.float32).reshape(env.action_space.shape))
+        act = policy_actions(policy, obs[None], env.action_space.shape[0], name=label or None)
+        obs, _, term, trunc, _ = env.step(act[0].astype(np.float32))
         frames += env.render()
         if term or trunc:
             break
@@ -73,6 +87,15 @@ def side_by_side(left, right):
     n = max(len(left), len(right))
     pad = lambda fr: fr + [fr[-1]] * (n - len(fr))  # noqa: E731
     return [np.concatenate([a, b], axis=1) for a, b in zip(pad(left), pad(right))]
+
+
+def steps_per_decision(env) -> int:
+    """The RK4 steps of one decision of the task ``env`` (``--frames-per-decision`` divides it)."""
+    e = gym.make(registry.task(env).id)
+    try:
+        return int(e.unwrapped.core.m)
+    finally:
+        e.close()
 
 
 def _control_model(env_id):
@@ -105,7 +128,7 @@ def make_video(env, policy, label, out, *, first_seed=0, episodes=1, decisions=4
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    if out.suffix == ".mp4":
+    if out.suffix.lower() == ".mp4":
         imageio.mimsave(out, frames, fps=fps)
     else:
         imageio.mimsave(out, frames, duration=1000.0 / fps, loop=0)
@@ -120,21 +143,30 @@ def build_parser():
     classical = controllers_registry.names("classical")
     ap.add_argument("--controller", default="floquet_lqr", metavar="NAME",
                     help=f"the classical controller of the right panel: {', '.join(classical)} (default floquet_lqr)")
-    ap.add_argument("--agent", metavar="RUN",
-                    help="instead: a trained agent, a train.py run directory, latest pointer or model .zip")
+    ap.add_argument("--agent", metavar="[LABEL=]RUN|MODEL.zip|module:factory",
+                    help="instead: an agent as python -m controllers.evaluate takes it: a train.py run directory, latest "
+                         "pointer or SB3 model .zip (with --vecnormalize or --no-normalize for one saved outside "
+                         "train.py), or module:factory")
+    norm = ap.add_mutually_exclusive_group()
+    norm.add_argument("--vecnormalize", type=Path, metavar="PATH",
+                      help="the VecNormalize statistics (.pkl) of the --agent model (a pickle: only from a trusted source)")
+    norm.add_argument("--no-normalize", action="store_true",
+                      help="the --agent model was trained without VecNormalize statistics (raw observations)")
+    cli.add_trust_pickles(ap)
     cli.add_seeds(ap, many=False, help="the run seed: its episodes start at --episode-seed + "
                                        f"{cli.EPISODE_SEED_STRIDE} SEED")
     cli.add_episode_seed(ap, default=0)
     cli.add_episodes(ap, default=1, help="episodes rendered one after another (consecutive seeds)")
-    cli.add_out(ap, required=True, help="the video: .gif, or .mp4")
+    cli.add_out(ap, required=True, kind="file", help="the video: .gif, or .mp4 (checked writable before rendering)")
     cli.add_json(ap, help="also write what was rendered (file, frames, fps, env, controller, seeds) as strict JSON "
                           "to PATH (-: stdout)")
     cli.add_no_progress(ap)
     ap.add_argument("--decisions", type=cli.integer_type(1), default=40, help="decisions per episode at most (default 40)")
-    ap.add_argument("--frames-per-decision", type=cli.integer_type(1), default=None,
-                    help="frames inside each decision (must divide its RK4 steps; default 5 hawkmoth, 8 bird)")
-    ap.add_argument("--perturbation", type=cli.number_type(), default=1.0,
-                    help="start this many success radii along the unstable Floquet mode (default 1)")
+    ap.add_argument("--frames-per-decision", type=cli.integer_type(1), default=None, metavar="F",
+                    help="frames inside each decision: a divisor of the task's RK4 steps per decision (hawkmoth 30: "
+                         "1, 2, 3, 5, 6, 10, 15, 30); default 5 hawkmoth, 8 bird")
+    ap.add_argument("--perturbation", type=cli.number_type(lo=0.0), default=1.0, metavar="SIZE",
+                    help="start this many success radii along the unstable Floquet mode, >= 0 (default 1)")
     cli.add_deprecated(ap, "--seed", "--episode-seed", "episode_seed", type=cli.integer_type(0, cli.SEED_MAX))
     return ap
 
@@ -144,11 +176,27 @@ def main(argv=None):
     args = ap.parse_args(argv)
     env = args.env[0]
     spec = registry.task(env)
+    # everything checked before anything is rendered
+    try:
+        cli.writable_path(args.out, suffixes=SUFFIXES)
+    except ValueError as exc:
+        ap.error(f"argument --out: {exc}")
+    if args.out.suffix.lower() == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+        ap.error("argument --out: writing .mp4 needs imageio-ffmpeg (pip install imageio-ffmpeg); or write a .gif")
+    if args.frames_per_decision is not None:
+        m = steps_per_decision(spec.alias)
+        if m % args.frames_per_decision:
+            divs = ", ".join(str(d) for d in range(1, m + 1) if m % d == 0)
+            ap.error(f"argument --frames-per-decision: must divide the {m} RK4 steps of a {spec.alias} decision "
+                     f"(the env's render_frames_per_decision): one of {divs}; got {args.frames_per_decision}")
+    if (args.vecnormalize is not None or args.no_normalize) and args.agent is None:
+        ap.error("--vecnormalize / --no-normalize apply to the model of --agent: give --agent MODEL.zip")
     if args.agent is not None:
         try:
-            found = load_agent(args.agent, [spec.id])
-        except (FileNotFoundError, ValueError, ImportError, AttributeError, TypeError) as exc:
-            ap.error(f"--agent {args.agent}: {exc}")
+            found = load_agent(args.agent, [spec.id], vecnormalize=args.vecnormalize, no_normalize=args.no_normalize,
+                               trust_pickles=args.trust_pickles)
+        except Exception as exc:  # the agent's files or code: a usage error naming it, no traceback
+            ap.error(f"--agent {args.agent}: {_reason(exc)}")
         if not found:
             ap.error(f"--agent {args.agent}: not an agent for {spec.id}")
         _, label, policy = found[0]
@@ -168,6 +216,9 @@ def main(argv=None):
                           first_seed=cli.episode_seed(args.episode_seed, args.seeds[0]), episodes=args.episodes,
                           decisions=args.decisions, frames_per_decision=args.frames_per_decision,
                           perturbation=args.perturbation, progress=not args.no_progress)
+    except PolicyError as exc:
+        ap.error(f"{'--agent ' + args.agent if args.agent else '--controller ' + args.controller}: {exc}; "
+                 f"nothing written")
     except ValueError as exc:  # e.g. frames per decision that do not divide its RK4 steps
         ap.error(str(exc))
     print(f"wrote {info['out']}: {info['frames']} frames at {info['fps']:.1f} fps")
