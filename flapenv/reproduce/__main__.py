@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -15,11 +17,37 @@ from .common import format_table
 MODELS = {"hawkmoth": "flapenv.reproduce.hawkmoth", "bird": "flapenv.reproduce.bird"}
 
 
+def _output(directory):
+    """argparse ``type`` of an output location, checked writable while parsing (before the
+    reproduction runs): the nearest existing directory takes a temporary file."""
+
+    def conv(text):
+        p = Path(text)
+        try:
+            if not text.strip() or "\0" in text:
+                raise OSError("an empty path" if not text.strip() else "a NUL character in the path")
+            if p.exists() and p.is_dir() != directory:
+                raise OSError(f"{p} is {'a file, not a directory' if directory else 'a directory, not a file'}")
+            where = p if directory and p.is_dir() else p.parent
+            while not where.exists() and where != where.parent:
+                where = where.parent
+            if not where.is_dir():
+                raise OSError(f"{where} is a file, not a directory")
+            fd, probe = tempfile.mkstemp(prefix=".write-test.", dir=where)
+            os.close(fd)
+            os.unlink(probe)
+        except (OSError, ValueError) as exc:
+            raise argparse.ArgumentTypeError(f"cannot write {text!r}: {getattr(exc, 'strerror', None) or exc}") from None
+        return p
+
+    return conv
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m flapenv.reproduce", description=__doc__)
     ap.add_argument("model", choices=[*MODELS, "all"], help="which paper to reproduce")
-    ap.add_argument("--json", type=Path, metavar="PATH", help="write the numbers as JSON")
-    ap.add_argument("--figures", type=Path, metavar="DIR", help="write the paper's figures as PNGs")
+    ap.add_argument("--json", type=_output(False), metavar="PATH", help="write the numbers as JSON")
+    ap.add_argument("--figures", type=_output(True), metavar="DIR", help="write the paper's figures as PNGs")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
     args = ap.parse_args(argv)
     names = list(MODELS) if args.model == "all" else [args.model]
