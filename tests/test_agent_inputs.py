@@ -261,6 +261,38 @@ def test_pairs_without_a_record_load_when_trusted_or_covered_by_the_summary(tmp_
         load_pair(mp, trust_pickles=True)
 
 
+def test_a_save_stopped_half_way_leaves_a_pair_that_loads_or_is_refused(tmp_path):
+    from controllers.agents import PPOConfig, make_model, make_training_env
+    from controllers.agents.storage import load_pair, save_pair, sha256
+    from flapenv.jsonio import write_atomic
+
+    env = make_training_env(flapenv.HAWKMOTH_ID, 2, seed=0)
+    model = make_model("ppo", env, PPOConfig(n_envs=2, n_steps=8, batch_size=16, n_epochs=1, net_arch=(8, 8)), seed=0)
+    mp = tmp_path / "model.zip"
+    save_pair(model, env, mp)
+    first = sha256(mp.read_bytes())
+    env.obs_rms.mean += 1.0  # other statistics, and so another model file (the statistics are not in it)...
+    model.num_timesteps += 1  # ... than the one saved
+    for writes in (1, 2):  # stopped after the record / after the record and the statistics
+
+        def write(path, data, left=[writes]):
+            if left[0] == 0:
+                raise OSError(28, "No space left on device")
+            left[0] -= 1
+            write_atomic(path, data)
+
+        with pytest.raises(OSError):
+            save_pair(model, env, mp, write=write)
+        if writes == 1:  # the files are still the whole previous pair
+            assert load_pair(mp)[2]["model_sha256"] == first
+        else:  # new statistics, old model: torn, refused
+            with pytest.raises(ValueError, match="belongs to another model"):
+                load_pair(mp)
+    save_pair(model, env, mp)  # a save that completes
+    assert load_pair(mp)[2]["model_sha256"] == sha256(mp.read_bytes()) != first
+    env.close()
+
+
 def test_help_says_model_files_are_pickles():
     from controllers.benchmark.evaluate import build_parser
     from controllers.benchmark.video import build_parser as video_parser

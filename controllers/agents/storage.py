@@ -240,6 +240,14 @@ def check_pair_record(model_path, files, *, trust_pickles=False) -> str:
     rp = pair_record_path(mp)
     record = _read_json(rp) if rp.is_file() else None
     if isinstance(record, dict):
+        # the record is written before the files and keeps the pair it replaces ("previous"), so
+        # that a save stopped half-way leaves either set whole, or a torn pair that matches neither
+        for known in (record, record.get("previous")):
+            if isinstance(known, dict) and all(known.get(f"{role}_sha256") == digests[role] for role in files):
+                return "record"
+        prev = record.get("previous")
+        if isinstance(prev, dict) and prev.get("model_sha256") == digests["model"]:
+            record = prev  # the model of the pair being replaced: say what does not belong to it
         for role, (path, _) in files.items():
             want = record.get(f"{role}_sha256")
             if want == digests[role]:
@@ -295,12 +303,28 @@ def _tagged_pickle(obj, digest):
             obj.model_sha256 = old
 
 
+def _pair_on_disk(model_path):
+    """The record of the pair a save is about to replace: the set of the current record whose
+    model is the file on disk (None when there is none: files without a record stay so)."""
+    mp = Path(model_path)
+    if not mp.is_file():
+        return None
+    digest = sha256(mp.read_bytes())
+    old = _read_json(pair_record_path(mp)) if pair_record_path(mp).is_file() else None
+    if isinstance(old, dict):
+        for known in (old, old.get("previous")):
+            if isinstance(known, dict) and known.get("model_sha256") == digest:
+                return {k: v for k, v in known.items() if k != "previous"}
+    return None
+
+
 def save_pair(model, vecnormalize, model_path, *, write=write_atomic, replay_buffer=False):
     """Save a model and its statistics atomically, the statistics tagged with the model's
     SHA-256; with ``replay_buffer`` (off-policy models) also the replay buffer, tagged alike.
-    The SHA-256 of every file are also written to :func:`pair_record_path` (last), so that
-    :func:`load_pair` can check them before unpickling. Returns ``(model_sha256,
-    vecnormalize_sha256)``."""
+    The SHA-256 of every file are also written to :func:`pair_record_path` (first, with those
+    of the pair it replaces as ``"previous"``: at every moment of the save the files on disk
+    match one of the two, or are a torn pair that matches neither), so that :func:`load_pair`
+    can check them before unpickling. Returns ``(model_sha256, vecnormalize_sha256)``."""
     model_path = Path(model_path)
     buf = io.BytesIO()
     model.save(buf)
@@ -309,13 +333,16 @@ def save_pair(model, vecnormalize, model_path, *, write=write_atomic, replay_buf
     pbytes = _tagged_pickle(vecnormalize, digest)
     record = {"model": model_path.name, "model_sha256": digest, "vecnormalize": vecnormalize_path(model_path).name,
               "vecnormalize_sha256": sha256(pbytes)}
+    rbytes = None
     if replay_buffer and getattr(model, "replay_buffer", None) is not None:
         rbytes = _tagged_pickle(model.replay_buffer, digest)
         record.update(replay_buffer=replay_buffer_path(model_path).name, replay_buffer_sha256=sha256(rbytes))
+    record["previous"] = _pair_on_disk(model_path)
+    write(pair_record_path(model_path), dumps(record) + "\n")
+    if rbytes is not None:
         write(replay_buffer_path(model_path), rbytes)
     write(vecnormalize_path(model_path), pbytes)
     write(model_path, zbytes)
-    write(pair_record_path(model_path), dumps(record) + "\n")
     return digest, sha256(pbytes)
 
 

@@ -1,0 +1,120 @@
+"""Standing guard: random and hostile command lines of the evaluator, the video tool and the
+flapenv commands (reproduce, cycles, trimming) end in exit 0 or a usage error (exit 2 with
+``error:``), never a traceback.
+
+Each example is a random list of the tool's options and hostile values (unknown flags, bad
+numbers, NaN, negative, huge, empty, unicode, unwritable paths) followed by one element that is
+sure to end the command before any work (a refused value, an unknown flag, an output that
+cannot be written, or ``--help``), so that no example starts an evaluation or a solve.
+"""
+
+import importlib
+import re
+
+import pytest
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+GUARD = settings(max_examples=40, derandomize=True, deadline=None, database=None,
+                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+_FACTORY = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*")
+
+NUMBERS = ["0", "-1", "1", "2", "7", "1.5", "-0.0", "nan", "NaN", "inf", "-inf", "1e309", "1e-320",
+           "99999999999999999999", "9" * 5000, "0x10", "1_000", " 3 ", "", " ", "3-1", "0-4", "0,3", "2147483648"]
+WORDS = ["hawkmoth", "bird", "bird_climb", "flapenv/BirdFlight-v0", "moth", "all", "ALL", "--", "-", "=", "a=b",
+         "ü", "€", "日本語", "😀", "\u202e", "\t", "'", '"', "$HOME", "*", "?", "[", "~", "../..", "/", ".",
+         "floquet_lqr", "mpc", "agents", "nominal", "gust", "ppo", "sac"]
+# text argv can carry (no NUL, no lone surrogates), never a module:factory (that would import it)
+TEXT = st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=12).filter(
+    lambda t: not _FACTORY.search(t))
+
+
+def _paths(tmp):
+    blocker = tmp / "a_file"
+    blocker.write_text("x")
+    (tmp / "garbage.json").write_text("{not json")
+    (tmp / "list.json").write_text("[1, 2]")
+    return [str(blocker), str(blocker / "x.json"), str(blocker / "sub" / "v.gif"), "/proc/no/such/x.json",
+            str(tmp), str(tmp / "new" / "r.json"), str(tmp / "v.gif"), str(tmp / "v.mp4"), str(tmp / "v.png"),
+            str(tmp / ("n" * 300)), str(tmp / "garbage.json"), str(tmp / "list.json"), "/dev/null",
+            str(tmp / "missing.zip"), str(tmp / "missing" / "run")]
+
+
+def _flags(prog_module):
+    ap = importlib.import_module(prog_module).build_parser()
+    return sorted({s for a in ap._actions for s in a.option_strings if s not in ("-h", "--help")})
+
+
+def _argv(data, flags, values, poisons):
+    token = st.one_of(st.sampled_from(flags), st.sampled_from(values), TEXT,
+                      st.builds(lambda f, v: f"{f}={v}", st.sampled_from(flags), st.sampled_from(values)))
+    return data.draw(st.lists(token, max_size=8)) + list(data.draw(st.sampled_from(poisons)))
+
+
+def _check(main, argv, capsys):
+    try:
+        rc = main(argv)
+    except SystemExit as exc:
+        rc = exc.code
+    captured = capsys.readouterr()
+    rc = 0 if rc is None else rc
+    assert rc in (0, 2), (argv, rc, captured.err[-2000:])
+    if rc == 2:
+        assert "error:" in captured.err, (argv, captured.err[-2000:])
+    assert "Traceback" not in captured.err, (argv, captured.err[-2000:])
+
+
+@GUARD
+@given(data=st.data())
+def test_evaluate_command_line_guard(data, tmp_path_factory, capsys, monkeypatch):
+    from controllers.benchmark.evaluate import main
+
+    tmp = tmp_path_factory.mktemp("ev")
+    monkeypatch.chdir(tmp)
+    paths = _paths(tmp)
+    poisons = [["--agent", str(tmp / "missing.zip"), "--controllers", "agents"], ["--json", paths[1]],
+               ["--json", str(tmp)], ["--out", paths[0]], ["--episodes", "0"], ["--seeds", "nan"],
+               ["--no-such-option"], ["--help"], ["--summary", paths[10]], ["--summary", paths[11]],
+               ["--vecnormalize", paths[0], "--no-normalize"], ["--env", "moth"]]
+    _check(main, _argv(data, _flags("controllers.benchmark.evaluate"), NUMBERS + WORDS + paths, poisons), capsys)
+
+
+@GUARD
+@given(data=st.data())
+def test_video_command_line_guard(data, tmp_path_factory, capsys, monkeypatch):
+    from controllers.benchmark.video import main
+
+    tmp = tmp_path_factory.mktemp("video")
+    monkeypatch.chdir(tmp)
+    paths = _paths(tmp)
+    poisons = [["--out", paths[8]], ["--out", paths[2]], ["--out", str(tmp)], ["--out", "/proc/x/v.gif"],
+               ["--perturbation", "-1"], ["--perturbation", "nan"], ["--frames-per-decision", "0"],
+               ["--decisions", "inf"], ["--no-such-option"], ["--help"], ["--json", paths[1], "--out", paths[6]]]
+    _check(main, _argv(data, _flags("controllers.benchmark.video"), NUMBERS + WORDS + paths, poisons), capsys)
+
+
+@GUARD
+@given(data=st.data())
+def test_reproduce_command_line_guard(data, tmp_path_factory, capsys, monkeypatch):
+    from flapenv.reproduce.__main__ import main
+
+    tmp = tmp_path_factory.mktemp("repro")
+    monkeypatch.chdir(tmp)
+    paths = _paths(tmp)
+    poisons = [["--json", paths[1]], ["--json", str(tmp)], ["--figures", paths[0]], ["--figures", paths[2]],
+               ["--no-such-option"], ["--help"], ["no_such_paper"], ["--json", ""]]
+    flags = ["--json", "--figures", "--no-progress", "hawkmoth", "bird", "all"]
+    _check(main, _argv(data, flags, NUMBERS + WORDS + paths, poisons), capsys)
+
+
+@GUARD
+@pytest.mark.parametrize("module", ["flapenv.cycles", "flapenv.trimming"])
+@given(data=st.data())
+def test_cycle_command_lines_guard(module, data, capsys):
+    main = importlib.import_module(module).main
+    # an unknown cycle name is refused before any cycle is loaded or solved (never a --regenerate)
+    poisons = [["no_such_cycle"], ["--no-such-option"], ["--help"], ["--regenerate", "moth"], ["日本語"], [""]]
+    flags = ["--regenerate", "hawkmoth", "bird", "bird_climb", "bird_descend", "-h"]
+    _check(main, _argv(data, flags, NUMBERS + WORDS, poisons), capsys)
