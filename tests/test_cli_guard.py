@@ -22,7 +22,7 @@ GUARD = settings(max_examples=40, derandomize=True, deadline=None, database=None
 _FACTORY = re.compile(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*")
 
 NUMBERS = ["0", "-1", "1", "2", "7", "1.5", "-0.0", "nan", "NaN", "inf", "-inf", "1e309", "1e-320",
-           "99999999999999999999", "9" * 5000, "0x10", "1_000", " 3 ", "", " ", "3-1", "0-4", "0,3", "2147483648"]
+           "99999999999999999999", "9" * 5000, "0-2147483647", "0-999", "0x10", "1_000", " 3 ", "", " ", "3-1", "0-4", "0,3", "2147483648"]
 WORDS = ["hawkmoth", "bird", "bird_climb", "flapenv/BirdFlight-v0", "moth", "all", "ALL", "--", "-", "=", "a=b",
          "ü", "€", "日本語", "😀", "\u202e", "\t", "'", '"', "$HOME", "*", "?", "[", "~", "../..", "/", ".",
          "floquet_lqr", "mpc", "agents", "nominal", "gust", "ppo", "sac"]
@@ -66,6 +66,48 @@ def _check(main, argv, capsys):
     assert "Traceback" not in captured.err, (argv, captured.err[-2000:])
 
 
+def _evaluate_poisons(tmp, paths):
+    poisons = [["--agent", str(tmp / "missing.zip"), "--controllers", "agents"], ["--json", paths[1]],
+               ["--json", str(tmp)], ["--out", paths[0]], ["--episodes", "0"], ["--seeds", "nan"],
+               ["--no-such-option"], ["--help"], ["--summary", paths[10]], ["--summary", paths[11]],
+               ["--vecnormalize", paths[0], "--no-normalize"], ["--env", "moth"]]
+    poisons += [["--agent", p, "--controllers", "agents"] for p in paths]  # every hostile path as an agent
+    poisons += [["--agent", p, "--no-normalize", "--controllers", "agents"] for p in paths[:3] + paths[9:]]
+    return poisons
+
+
+def _video_poisons(tmp, paths):
+    poisons = [["--out", paths[8]], ["--out", paths[2]], ["--out", str(tmp)], ["--out", "/proc/x/v.gif"],
+               ["--perturbation", "-1"], ["--perturbation", "nan"], ["--frames-per-decision", "0"],
+               ["--decisions", "inf"], ["--no-such-option"], ["--help"], ["--json", paths[1], "--out", paths[6]]]
+    poisons += [["--out", paths[6], "--agent", p] for p in paths]  # every hostile path as an agent
+    poisons += [["--out", paths[6], "--agent", paths[10], "--vecnormalize", p] for p in paths]
+    return poisons
+
+
+def _reproduce_poisons(tmp, paths):
+    return [["--json", paths[1]], ["--json", str(tmp)], ["--figures", paths[0]], ["--figures", paths[2]],
+            ["--json", paths[9]], ["--no-such-option"], ["--help"], ["no_such_paper"], ["--json", ""]]
+
+
+#: an unknown cycle name is refused before any cycle is loaded or solved (never a --regenerate)
+CYCLE_POISONS = [["no_such_cycle"], ["--no-such-option"], ["--help"], ["--regenerate", "moth"], ["日本語"], [""]]
+TOOLS = {"evaluate": ("controllers.benchmark.evaluate", _evaluate_poisons),
+         "video": ("controllers.benchmark.video", _video_poisons),
+         "reproduce": ("flapenv.reproduce.__main__", _reproduce_poisons),
+         "cycles": ("flapenv.cycles", lambda tmp, paths: CYCLE_POISONS),
+         "trimming": ("flapenv.trimming", lambda tmp, paths: CYCLE_POISONS)}
+
+
+@pytest.mark.parametrize("tool", TOOLS)
+def test_every_hostile_element_alone(tool, tmp_path, capsys, monkeypatch):
+    module, poisons = TOOLS[tool]
+    monkeypatch.chdir(tmp_path)
+    main = importlib.import_module(module).main
+    for argv in poisons(tmp_path, _paths(tmp_path)):
+        _check(main, argv, capsys)
+
+
 @GUARD
 @given(data=st.data())
 def test_evaluate_command_line_guard(data, tmp_path_factory, capsys, monkeypatch):
@@ -74,11 +116,8 @@ def test_evaluate_command_line_guard(data, tmp_path_factory, capsys, monkeypatch
     tmp = tmp_path_factory.mktemp("ev")
     monkeypatch.chdir(tmp)
     paths = _paths(tmp)
-    poisons = [["--agent", str(tmp / "missing.zip"), "--controllers", "agents"], ["--json", paths[1]],
-               ["--json", str(tmp)], ["--out", paths[0]], ["--episodes", "0"], ["--seeds", "nan"],
-               ["--no-such-option"], ["--help"], ["--summary", paths[10]], ["--summary", paths[11]],
-               ["--vecnormalize", paths[0], "--no-normalize"], ["--env", "moth"]]
-    _check(main, _argv(data, _flags("controllers.benchmark.evaluate"), NUMBERS + WORDS + paths, poisons), capsys)
+    flags = _flags("controllers.benchmark.evaluate")
+    _check(main, _argv(data, flags, NUMBERS + WORDS + paths, _evaluate_poisons(tmp, paths)), capsys)
 
 
 @GUARD
@@ -89,10 +128,8 @@ def test_video_command_line_guard(data, tmp_path_factory, capsys, monkeypatch):
     tmp = tmp_path_factory.mktemp("video")
     monkeypatch.chdir(tmp)
     paths = _paths(tmp)
-    poisons = [["--out", paths[8]], ["--out", paths[2]], ["--out", str(tmp)], ["--out", "/proc/x/v.gif"],
-               ["--perturbation", "-1"], ["--perturbation", "nan"], ["--frames-per-decision", "0"],
-               ["--decisions", "inf"], ["--no-such-option"], ["--help"], ["--json", paths[1], "--out", paths[6]]]
-    _check(main, _argv(data, _flags("controllers.benchmark.video"), NUMBERS + WORDS + paths, poisons), capsys)
+    flags = _flags("controllers.benchmark.video")
+    _check(main, _argv(data, flags, NUMBERS + WORDS + paths, _video_poisons(tmp, paths)), capsys)
 
 
 @GUARD
@@ -103,10 +140,8 @@ def test_reproduce_command_line_guard(data, tmp_path_factory, capsys, monkeypatc
     tmp = tmp_path_factory.mktemp("repro")
     monkeypatch.chdir(tmp)
     paths = _paths(tmp)
-    poisons = [["--json", paths[1]], ["--json", str(tmp)], ["--figures", paths[0]], ["--figures", paths[2]],
-               ["--no-such-option"], ["--help"], ["no_such_paper"], ["--json", ""]]
     flags = ["--json", "--figures", "--no-progress", "hawkmoth", "bird", "all"]
-    _check(main, _argv(data, flags, NUMBERS + WORDS + paths, poisons), capsys)
+    _check(main, _argv(data, flags, NUMBERS + WORDS + paths, _reproduce_poisons(tmp, paths)), capsys)
 
 
 @GUARD
@@ -114,7 +149,5 @@ def test_reproduce_command_line_guard(data, tmp_path_factory, capsys, monkeypatc
 @given(data=st.data())
 def test_cycle_command_lines_guard(module, data, capsys):
     main = importlib.import_module(module).main
-    # an unknown cycle name is refused before any cycle is loaded or solved (never a --regenerate)
-    poisons = [["no_such_cycle"], ["--no-such-option"], ["--help"], ["--regenerate", "moth"], ["日本語"], [""]]
     flags = ["--regenerate", "hawkmoth", "bird", "bird_climb", "bird_descend", "-h"]
-    _check(main, _argv(data, flags, NUMBERS + WORDS, poisons), capsys)
+    _check(main, _argv(data, flags, NUMBERS + WORDS, CYCLE_POISONS), capsys)

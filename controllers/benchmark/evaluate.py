@@ -18,6 +18,8 @@ Examples::
     python -m controllers.evaluate --agent 'runs/hawkmoth__sac__s*' --controllers agents   # seeds pooled
     python -m controllers.evaluate --env bird_climb --seeds 0-2 --episodes 50 --json - # 3 episode sets
     python -m controllers.evaluate --agent mypkg.policies:make_policy       # factory(env_id) -> predict()
+    python -m controllers.evaluate --env bird --agent sac.zip --no-normalize # a model.save("sac.zip") of SB3
+    python -m controllers.evaluate --agent hawkmoth_altitude:runs/x/model.zip  # the env of a bare model
 
 Scenarios (:data:`SCENARIOS`): nominal, one 1 − cos gust, ±10 % parameters, and a large start (4
 along the unstable Floquet mode) where the inputs saturate (MPC vs the LQRs).
@@ -180,6 +182,14 @@ class AgentError(ValueError):
     ``predict``-policy, or the env it belongs to cannot be told (exit 2)."""
 
 
+def _exists(path) -> bool:
+    """``Path(path).exists()``, False for a name the OS refuses (too long, a NUL character)."""
+    try:
+        return Path(path).exists()
+    except (OSError, ValueError):
+        return False
+
+
 def split_agent_spec(spec):
     """``[LABEL=][ENV:]TARGET`` -> ``(label, env alias or None, target)``.
 
@@ -187,10 +197,10 @@ def split_agent_spec(spec):
     ``flapenv/HawkmothAltitude-v0:``): the env the agent was trained on, for a model whose run
     records none and whose spaces fit several tasks. A prefix that is not a task is part of the
     target (``module:factory``), and so is anything of an existing path."""
-    label, _, rest = spec.rpartition("=") if "=" in spec and not Path(spec).exists() else ("", "", spec)
+    label, _, rest = spec.rpartition("=") if "=" in spec and not _exists(spec) else ("", "", spec)
     head, colon, tail = rest.partition(":")
     env = None
-    if colon and tail and not Path(rest).exists():
+    if colon and tail and not _exists(rest):
         try:
             env = task_spec(head).alias
             rest = tail
@@ -299,7 +309,7 @@ def _load_agent(spec, env_ids, *, vecnormalize=None, no_normalize=False, trust_p
     label, env, target = split_agent_spec(spec)
     pinned = None if env is None else task_spec(env).id
     aliases = ", ".join(alias_of(e) for e in env_ids)
-    if _FACTORY_RE.fullmatch(target) and not Path(target).exists():
+    if _FACTORY_RE.fullmatch(target) and not _exists(target):
         wanted = env_ids if pinned is None else [e for e in env_ids if e == pinned]
         if not wanted:
             return [], f"for {env}, which is not among --env {aliases}; left out"
@@ -343,7 +353,7 @@ def _expand_agents(specs):
     for spec in specs:
         label, env, target = split_agent_spec(spec)
         prefix = (f"{label}=" if label else "") + (f"{env}:" if env else "")
-        matches = sorted(glob.glob(target)) if glob.has_magic(target) and not Path(target).exists() else []
+        matches = sorted(glob.glob(target)) if glob.has_magic(target) and not _exists(target) else []
         out += [f"{prefix}{m}" for m in matches] or [spec]
     return out
 

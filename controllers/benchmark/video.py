@@ -41,7 +41,7 @@ from flapenv.envs.control import ControlModel
 from controllers import cli
 from controllers import registry as controllers_registry
 from controllers.benchmark.episodes import PolicyError, policy_actions
-from controllers.benchmark.evaluate import _reason, load_agent
+from controllers.benchmark.evaluate import _load_agent, _reason
 
 __all__ = ["rollout_frames", "side_by_side", "make_video", "main"]
 
@@ -193,12 +193,14 @@ def main(argv=None):
         ap.error("--vecnormalize / --no-normalize apply to the model of --agent: give --agent MODEL.zip")
     if args.agent is not None:
         try:
-            found = load_agent(args.agent, [spec.id], vecnormalize=args.vecnormalize, no_normalize=args.no_normalize,
-                               trust_pickles=args.trust_pickles)
+            found, note = _load_agent(args.agent, [spec.id], vecnormalize=args.vecnormalize,
+                                      no_normalize=args.no_normalize, trust_pickles=args.trust_pickles)
         except Exception as exc:  # the agent's files or code: a usage error naming it, no traceback
             ap.error(f"--agent {args.agent}: {_reason(exc)}")
         if not found:
-            ap.error(f"--agent {args.agent}: not an agent for {spec.id}")
+            ap.error(f"--agent {args.agent}: not an agent for {spec.id} ({note})")
+        if note:
+            print(f"(--agent {args.agent}: {note})", file=sys.stderr)
         _, label, policy = found[0]
     else:
         try:
