@@ -224,16 +224,17 @@ def test_bare_model_of_ambiguous_env_says_how_to_name_it(tmp_path, capsys, no_wo
 
 # --- pickles: hashes checked before anything is unpickled ------------------------------------------
 def test_malicious_statistics_are_refused_before_they_are_unpickled(tmp_path, capsys):
-    from controllers.agents.storage import load_pair, pair_record_path
-
     mp = _pair(tmp_path / "run")
-    record = json.loads(pair_record_path(mp).read_text())
-    assert record["model"] == "model.zip" and len(record["vecnormalize_sha256"]) == 64
     marker = tmp_path / "pwned"
     (tmp_path / "run" / "vecnormalize.pkl").write_bytes(pickle.dumps(_Payload(marker)))
     # before: the pickle ran (the marker appeared) and only then was its model tag compared
-    assert _exit(_evaluate, ["--env", "hawkmoth", *FAST, "--agent", str(mp)]) == cli.EXIT_USAGE
-    assert "belongs to another model" in capsys.readouterr().err
+    rc = _exit(_evaluate, ["--env", "hawkmoth", *FAST, "--agent", str(mp)])
+    assert not marker.exists(), "the statistics were unpickled before their hash was checked"
+    assert rc == cli.EXIT_USAGE and "belongs to another model" in capsys.readouterr().err
+    from controllers.agents.storage import load_pair, pair_record_path
+
+    record = json.loads(pair_record_path(mp).read_text())
+    assert record["model"] == "model.zip" and len(record["vecnormalize_sha256"]) == 64
     with pytest.raises(ValueError, match="belongs to another model"):
         load_pair(mp, trust_pickles=True)  # trust is for files without a record, never against one
     assert not marker.exists()
