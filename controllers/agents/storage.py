@@ -254,7 +254,8 @@ def check_pair_record(model_path, files, *, trust_pickles=False) -> str:
                 continue
             if role == "model":
                 raise ValueError(f"{path} is not the model recorded in {rp} (its SHA-256 differs): changed after it "
-                                 f"was saved; refusing to load it")
+                                 f"was saved, or saved over by a version that writes no record; refusing to load it "
+                                 f"(if you trust the files, remove {rp.name} and load them with --trust-pickles)")
             if want is None:
                 raise ValueError(f"{path} belongs to another model than {mp}: {rp} records no {_ROLE[role]} with it")
             raise ValueError(f"{path} belongs to another model than {mp} (its SHA-256 is not the one recorded in "

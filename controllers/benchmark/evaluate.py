@@ -81,7 +81,8 @@ from .episodes import (CONSTRAINT_KEYS, POOLED, PolicyError, evaluate_controller
                        wilson_interval)
 from .gain_sweep import averaged_gain_sweep
 
-__all__ = ["evaluate_controller", "wilson_interval", "t_interval", "pool_runs", "load_agent", "default_agents",
+__all__ = ["evaluate_controller", "wilson_interval", "t_interval", "pool_runs", "load_agent", "split_agent_spec",
+           "AgentError", "PolicyError", "default_agents",
            "classical_designs", "summary_table", "SCENARIOS", "SCENARIO_KWARGS", "CONTROLLERS", "build_parser", "main"]
 
 
