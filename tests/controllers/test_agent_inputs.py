@@ -12,7 +12,7 @@ import pytest
 import flapenv
 from controllers import cli
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FAST = ["--controllers", "agents", "--no-multipliers", "--scenarios", "nominal", "--episodes", "2", "--no-progress"]
 
 
