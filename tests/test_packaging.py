@@ -48,6 +48,7 @@ def test_torch_is_pinned_in_constraints_not_in_dependencies():
     assert "torch==" in (ROOT / "constraints.txt").read_text()
 
 
+@pytest.mark.slow
 def test_unwritable_numba_cache_compiles_in_memory_and_says_so_once():
     """/proc accepts no new directories, even for root: the kernels must compile in memory."""
     import os

@@ -97,6 +97,7 @@ def test_bad_input(kw, exc, match):
         shoot(**args)
 
 
+@pytest.mark.slow
 def test_continuation_follows_branch_and_stops_at_fold():
     # Hardening Duffing response: continuing the large-amplitude branch upward in frequency
     # ends at the fold (jump-down); continuation must stop there with a clear message.
@@ -203,6 +204,7 @@ def test_continuation_max_halvings_validated(bad):
                         n_steps=20, max_halvings=bad)
 
 
+@pytest.mark.slow
 def test_continuation_stops_where_orbits_cease_with_max_halvings_60():
     # ẋ = s − x²: the fixed point √s (a periodic orbit of any period) ceases at s = 0
     res = continue_orbits(lambda t, x, p: p - x ** 2, 1.0, [1.0], [1.0, -1.0], lambda s: s, n_segments=2,

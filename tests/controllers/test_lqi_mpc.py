@@ -237,6 +237,7 @@ def test_mpc_respects_the_input_bounds(hawk_mpc):
     assert active > 0  # the bounds did bind
 
 
+@pytest.mark.slow
 def test_mpc_succeeds_where_the_saturating_lqr_fails():
     """Ten times less torque authority (0.5 % U†) and a perturbation of 2.5 along the unstable
     pair: the clipped Floquet-LQR loses episodes, the MPC (same Q, R, same cycle map, the bounds

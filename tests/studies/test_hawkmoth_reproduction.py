@@ -211,6 +211,7 @@ def test_first_bracket_vs_exact_jacobians(row):
     assert np.allclose(b[1], ex, rtol=1e-10, atol=1e-10 * np.abs(ex).max())
 
 
+@pytest.mark.slow
 def test_second_bracket_vs_sympy():
     """ad²_Y Z from the jets equals sympy's symbolic bracket (analysis.ad_brackets)."""
     p = HawkmothParams()
