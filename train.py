@@ -5,6 +5,9 @@
 ``python train.py --help`` lists the options (the vocabulary of :mod:`controllers.cli`); the
 code and its full documentation are :mod:`controllers.agents.training` (importable, e.g. by the
 Ray sweeps of ``controllers.sweep``).
+
+Model and statistics files (``.zip``, ``.pkl``) are pickles: load (``--resume``) only files from
+sources you trust.
 """
 
 import sys

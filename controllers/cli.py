@@ -42,7 +42,9 @@ here, as one more ``add_...`` function.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import tempfile
 from pathlib import Path
 from typing import Callable, Iterable, Optional, Sequence
 
@@ -53,7 +55,7 @@ __all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_USAGE", "EXIT_LOCKED", "EXIT_INTERRUP
            "EPISODE_SEED_STRIDE", "UsageError", "parser", "add_env", "add_seeds", "add_episodes",
            "add_episode_seed", "add_out", "add_json", "add_no_progress", "add_timesteps", "add_set",
            "add_deprecated", "integer_type", "number_type", "env_type", "seeds_type", "parse_seeds", "parse_sets",
-           "episode_seed", "write_json", "run"]
+           "episode_seed", "write_json", "dir_write_problem", "file_write_problem", "run"]
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -329,6 +331,30 @@ def write_json(path, obj) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     jsonio.write_json(path, obj)
+
+
+def dir_write_problem(path) -> Optional[str]:
+    """Why ``path`` cannot be a directory this process writes into, or None when it can: the
+    directory is made (with its parents) and a file created in it and removed. For checking a
+    tool's output directories before any work starts."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".write-test.", dir=path)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    return None
+
+
+def file_write_problem(path) -> Optional[str]:
+    """Why ``path`` cannot be written as a file (it is a directory, or its directory is not
+    writable: :func:`dir_write_problem`), or None; the file itself is neither made nor touched."""
+    path = Path(path)
+    if path.is_dir():
+        return "is a directory"
+    return dir_write_problem(path.parent)
 
 
 def run(main: Callable[..., Optional[int]], argv=None, *, prog: Optional[str] = None) -> int:

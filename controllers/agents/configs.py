@@ -16,7 +16,8 @@ from dataclasses import asdict, dataclass, field, fields, replace
 import flapenv.registry as registry
 from flapenv import checks
 
-__all__ = ["ALGOS", "PPOConfig", "SACConfig", "TD3Config", "CONFIGS", "config_for", "with_overrides", "config_dict"]
+__all__ = ["ALGOS", "PPOConfig", "SACConfig", "TD3Config", "CONFIGS", "config_for", "with_overrides", "config_dict",
+           "MAX_WIDTH"]
 
 #: the algorithms ``train.py`` trains (saved models of A2C and DDPG are also recognised)
 ALGOS = ("ppo", "sac", "td3")
@@ -161,10 +162,15 @@ CONFIGS = {
 }
 
 
-def config_for(algo, env):
+_DEFAULTS = {"ppo": PPOConfig, "sac": SACConfig, "td3": TD3Config}
+
+
+def config_for(algo, env, *, untuned=False):
     """The tuned configuration of ``algo`` on the task ``env`` (alias or id): its own entry of
     :data:`CONFIGS`, else that of the first task of the same flier that has one (a new task
-    trains with its flier's tuned setting). ValueError naming the choices."""
+    trains with its flier's tuned setting). When neither exists: with ``untuned`` the
+    algorithm's dataclass defaults, else a ValueError that says what is missing and how to train
+    anyway (``train.py --set``)."""
     checks.choice("algo", algo, CONFIGS)
     spec = registry.task(env)
     table = CONFIGS[algo]
@@ -173,8 +179,13 @@ def config_for(algo, env):
     for other in registry.TASKS.values():
         if other.flier == spec.flier and other.id in table:
             return table[other.id]
-    raise ValueError(f"no {algo} configuration for {spec.id!r} nor for another {spec.flier} task; "
-                     f"configured: {sorted(table)}")
+    if untuned:
+        return _DEFAULTS[algo]()
+    tuned = sorted({registry.alias_of(i) for i in table if i in registry.ENV_IDS})
+    raise ValueError(f"no tuned {algo} configuration for {spec.alias}: neither it nor another {spec.flier} task has "
+                     f"one (tuned for {', '.join(tuned) or 'no task'}); to train it on the untuned defaults of "
+                     f"{_DEFAULTS[algo].__name__}, give the settings that matter with --set, e.g. "
+                     f"--set total_timesteps=50000 --set learning_rate=1e-3")
 
 
 def _coerce(name, value, default):
@@ -207,23 +218,35 @@ def _coerce(name, value, default):
     if kind is tuple:
         if not isinstance(value, (list, tuple)) or not all(checks.is_integer(v) for v in value):
             raise TypeError(f"{name} must be a list of integers (layer widths), got {value!r}")
+        bad = [int(v) for v in value if not 1 <= v <= MAX_WIDTH]
+        if bad:  # a zero-width layer makes the actions ignore the observation; torch refuses negatives
+            raise ValueError(f"{name}: layer widths must be integers in [1, {MAX_WIDTH}], got {bad[0]} "
+                             f"(an empty list: no hidden layer)")
         return tuple(int(v) for v in value)
     if kind is dict and not isinstance(value, dict):
         raise TypeError(f"{name} must be a dict, got {value!r}")
     return value
 
 
-_COUNTS = ("n_envs", "n_steps", "batch_size", "n_epochs", "total_timesteps", "train_freq", "gradient_steps",
-           "policy_delay")
-#: accepted ranges of the numeric settings, as flapenv.checks.number bounds (default: >= 0)
-_RANGES = {**{k: dict(lo=1) for k in _COUNTS}, "gamma": dict(lo=0, hi=1, lo_open=True),
-           "tau": dict(lo=0, hi=1, lo_open=True), "gae_lambda": dict(lo=0, hi=1),
-           "learning_rate": dict(lo=0, lo_open=True), "clip_range": dict(lo=0, lo_open=True),
-           "max_grad_norm": dict(lo=0, lo_open=True), "log_std_init": dict()}
+_COUNTS = ("n_envs", "n_steps", "n_epochs", "total_timesteps", "train_freq", "gradient_steps", "policy_delay",
+           "buffer_size")
+#: widest hidden layer ``net_arch`` accepts (the tuned ones are 64 and 256 wide)
+MAX_WIDTH = 4096
+#: accepted ranges of the numeric settings, as flapenv.checks.number bounds (default: >= 0).
+#: Beyond the training-specific ones the bounds are where training cannot work: a learning rate
+#: above 0.1 makes Adam diverge on these networks within one update; ``log_std_init`` outside
+#: [-10, 2] is a Gaussian of std below 5e-5 (no exploration) or above 7.4 (actions in [-1, 1]
+#: land on the clip bounds); noise stds beyond 1 (SAC/TD3) likewise.
+_RANGES = {**{k: dict(lo=1) for k in _COUNTS}, "batch_size": dict(lo=2),  # (SB3 normalises advantages in a batch)
+           "gamma": dict(lo=0, hi=1, lo_open=True), "tau": dict(lo=0, hi=1, lo_open=True),
+           "gae_lambda": dict(lo=0, hi=1), "learning_rate": dict(lo=0, hi=0.1, lo_open=True),
+           "clip_range": dict(lo=0, hi=1, lo_open=True), "max_grad_norm": dict(lo=0, lo_open=True),
+           "log_std_init": dict(lo=-10, hi=2), "ent_coef": dict(lo=0, hi=1), "action_noise_std": dict(lo=0, hi=1),
+           "target_policy_noise": dict(lo=0, hi=1), "target_noise_clip": dict(lo=0, hi=1)}
 
 
 def _range_text(lo=None, hi=None, lo_open=False):
-    if hi is not None:
+    if hi is not None and lo is not None:
         return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
     if lo is not None:
         return f"{'>' if lo_open else '>='} {lo:g}"
@@ -242,7 +265,9 @@ def with_overrides(cfg, overrides):
             raise ValueError(f"{key!r} is not a {cfg.algo} setting; one of {sorted(names)}")
         try:
             v = _coerce(key, value, getattr(cfg, key))
-        except (ValueError, json.JSONDecodeError) as exc:
+        except ValueError as exc:
+            if str(exc).startswith(f"{key}:"):  # read, and out of range
+                raise
             raise ValueError(f"{key}: cannot read {value!r} ({exc})") from None
         if checks.is_number(v):
             bounds = _RANGES.get(key, dict(lo=0))

@@ -9,11 +9,16 @@ named by one rule (:func:`vecnormalize_path`)::
     checkpoints/<algo>_<N>_steps.zip <-> checkpoints/<algo>_vecnormalize_<N>_steps.pkl  (SB3's naming)
 
 SAC and TD3 also keep their replay buffer beside ``model.zip`` (``replay_buffer.pkl``), so that
-an interrupted run resumes with the data it had. :func:`save_pair` writes the files atomically
-(:func:`flapenv.jsonio.write_atomic`) and records the SHA-256 of the model file in the
-statistics and in the replay buffer (attribute ``model_sha256``), so that :func:`load_pair` can
-refuse files that belong to another model. A policy is never loaded from a run without its
-statistics: it would silently act on unnormalised observations.
+an interrupted run resumes with the data it had. :func:`save_pair` writes the files of a pair
+as one transaction (:func:`write_files`: every file to a temporary first, the renames only
+once all of them are on disk, so a full disk or an unwritable directory leaves the previous
+pair, and whatever else was in the transaction, exactly as it was) and records the SHA-256 of
+the model file in the statistics and in the replay buffer (attribute ``model_sha256``), so that
+:func:`load_pair` can refuse files that belong to another model. A policy is never loaded from
+a run without its statistics: it would silently act on unnormalised observations.
+
+The model and statistics files are pickles (the ``.zip`` holds pickled objects as well):
+loading one runs whatever code it was made to run. Load them only from sources you trust.
 
 Run directories made by ``train.py`` are named ``<env>__<algo>__s<seed>__<YYYYmmdd-HHMMSS>`` and
 ``<env>__<algo>/latest`` points at the last one that saved a model (a symlink, or a one-line
@@ -30,6 +35,7 @@ import json
 import os
 import pickle
 import re
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -39,8 +45,8 @@ from .builders import algo_class
 
 __all__ = ["RUNS", "RUN_FILES", "RUN_NAME_RE", "RunError", "RunLocked", "run_name", "latest_pointer",
            "point_latest", "read_pointer", "resolve_model_path", "run_dir_of", "run_metadata", "PAIRING",
-           "sha256", "vecnormalize_path", "replay_buffer_path", "save_pair", "detect_algo", "load_pair",
-           "policy_digest", "acquire_lock", "existing_run_files"]
+           "sha256", "vecnormalize_path", "replay_buffer_path", "write_files", "pair_files", "save_pair", "detect_algo", "load_pair",
+           "policy_digest", "acquire_lock", "existing_run_files", "saved_steps", "newest_checkpoint"]
 
 RUNS = Path("runs")  # where runs without --out go
 #: files whose presence means a directory holds a run
@@ -198,21 +204,67 @@ def _tagged_pickle(obj, digest):
             obj.model_sha256 = old
 
 
-def save_pair(model, vecnormalize, model_path, *, write=write_atomic, replay_buffer=False):
-    """Save a model and its statistics atomically, the statistics tagged with the model's
-    SHA-256; with ``replay_buffer`` (off-policy models) also the replay buffer, tagged alike.
-    Returns ``(model_sha256, vecnormalize_sha256)``."""
+def write_files(files) -> None:
+    """Write several files as one transaction: ``files`` is a sequence of ``(path, bytes)``.
+
+    Every file goes first to a uniquely named temporary beside its target, flushed to disk; only
+    when all of them are written are they renamed over their targets, in the given order, back
+    to back (a rename needs no space: a full disk cannot stop it half-way). Any failure before
+    the renames (a full disk, a file too large, an unwritable directory) removes the temporaries
+    and leaves every target as it was; the ``OSError`` propagates."""
+    staged = []
+    try:
+        for path, data in files:
+            path = Path(path)
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            staged.append((tmp, path))
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data.encode() if isinstance(data, str) else data)
+                fh.flush()
+                os.fsync(fh.fileno())
+        for tmp, path in staged:
+            os.replace(tmp, path)
+    finally:
+        for tmp, _ in staged:
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
+
+
+def pair_files(model, vecnormalize, model_path, *, replay_buffer=False):
+    """The files of a saved pair, ``([(path, bytes), ...], model_sha256, vecnormalize_sha256)``:
+    the statistics (and with ``replay_buffer`` the replay buffer of an off-policy model) tagged
+    with the model's SHA-256, the model last (see :func:`write_files`)."""
     model_path = Path(model_path)
     buf = io.BytesIO()
     model.save(buf)
     zbytes = buf.getvalue()
     digest = sha256(zbytes)
     pbytes = _tagged_pickle(vecnormalize, digest)
+    files = []
     if replay_buffer and getattr(model, "replay_buffer", None) is not None:
-        write(replay_buffer_path(model_path), _tagged_pickle(model.replay_buffer, digest))
-    write(vecnormalize_path(model_path), pbytes)
-    write(model_path, zbytes)
-    return digest, sha256(pbytes)
+        files.append((replay_buffer_path(model_path), _tagged_pickle(model.replay_buffer, digest)))
+    files += [(vecnormalize_path(model_path), pbytes), (model_path, zbytes)]
+    return files, digest, sha256(pbytes)
+
+
+def save_pair(model, vecnormalize, model_path, *, write=None, replay_buffer=False, extra=()):
+    """Save a model and its statistics as one transaction (:func:`write_files`), the statistics
+    tagged with the model's SHA-256; with ``replay_buffer`` (off-policy models) also the replay
+    buffer, tagged alike; ``extra`` ``(path, bytes)`` files (a run's summary) land in the same
+    transaction, after the pair. Returns ``(model_sha256, vecnormalize_sha256)``.
+
+    ``write(path, bytes)``, when given, writes each file on its own instead (no transaction:
+    for callers that route every write through their own function)."""
+    files, digest, vdigest = pair_files(model, vecnormalize, model_path, replay_buffer=replay_buffer)
+    files += list(extra)
+    if write is None:
+        write_files(files)
+    else:
+        for path, data in files:
+            write(path, data)
+    return digest, vdigest
 
 
 def _zip_data(model_path):
@@ -338,3 +390,26 @@ def existing_run_files(run_dir: Path):
     if ck.is_dir():
         files += [f"checkpoints/{p.name}" for p in sorted(ck.glob("*_steps.*")) if p.suffix in (".zip", ".pkl")]
     return files
+
+
+def saved_steps(model_path):
+    """The environment steps a saved model had taken (``num_timesteps`` in the model file), or
+    None when the file cannot be read."""
+    try:
+        return int(_zip_data(model_path).get("num_timesteps"))
+    except (ValueError, TypeError):
+        return None
+
+
+def newest_checkpoint(run_dir: Path):
+    """The checkpoint of ``run_dir`` with the most steps that has its statistics beside it,
+    ``(path, steps)``, or None."""
+    found = []
+    for p in (Path(run_dir) / "checkpoints").glob("*_steps.zip"):
+        m = re.fullmatch(r".*_(\d+)_steps", p.name[:-4])
+        if m and vecnormalize_path(p).is_file():
+            found.append((int(m.group(1)), p))
+    if not found:
+        return None
+    steps, path = max(found)
+    return path, steps

@@ -499,21 +499,30 @@ def run_sweep(spec: SweepSpec | None = None, out=None, *, resume=False, address=
     if resume:
         if not spec_file.is_file():
             raise FileNotFoundError(f"--resume {out}: no sweep.json there (not a sweep directory)")
-        saved = json.loads(spec_file.read_text())
-        spec = SweepSpec(**{k: v for k, v in saved["spec"].items()})
-        stamp, search, num_samples = saved["stamp"], saved.get("search", False), saved.get("num_samples", num_samples)
+        try:
+            saved = json.loads(spec_file.read_text())
+            spec = SweepSpec(**{k: v for k, v in saved["spec"].items()})
+            stamp, search = saved["stamp"], saved.get("search", False)
+            num_samples = saved.get("num_samples", num_samples)
+        except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
+            raise ValueError(f"--resume {out}: {spec_file} is not a readable sweep description "
+                             f"({type(exc).__name__}: {exc})") from None
         fault = None  # a fault injected once is not injected again
     else:
         if spec is None:
             raise ValueError("spec is required for a new sweep")
         if (out / "tune").exists() or spec_file.exists():
             raise FileExistsError(f"{out} already holds a sweep: continue it with --resume {out}, or choose another --out")
-        out.mkdir(parents=True, exist_ok=True)
+    # every refusal before the first file is written: a refused command leaves nothing behind
+    if search and (len(spec.methods) != 1 or spec.methods[0] not in RL_METHODS or len(spec.envs) != 1):
+        raise ValueError("--search tunes one RL algorithm on one env: give one --method (ppo, sac, td3) and one --env")
+    if not resume:
+        problem = cli.dir_write_problem(out)
+        if problem:
+            raise ValueError(f"--out {out} is not a writable directory: {problem}")
         stamp = time.strftime("%Y%m%d-%H%M%S")
         jsonio.write_json(spec_file, {"spec": spec.to_json(), "stamp": stamp, "search": search,
                                       "num_samples": num_samples})
-    if search and (len(spec.methods) != 1 or spec.methods[0] not in RL_METHODS or len(spec.envs) != 1):
-        raise ValueError("--search tunes one RL algorithm on one env: give one --method (ppo, sac, td3) and one --env")
     const = dict(out=str(out), stamp=stamp, scenarios=list(spec.scenarios), timesteps=spec.timesteps,
                  eval_episodes=spec.eval_episodes, eval_seed=spec.eval_seed, eval_freq=spec.eval_freq,
                  periodic_episodes=spec.periodic_episodes, overrides=spec.overrides, fault=fault)
@@ -782,11 +791,23 @@ def _plots(out, rows, records):
 
 
 def aggregate_dir(out, reps=10_000):
-    """Re-aggregate a sweep directory from its ``trials.json`` (no Ray needed)."""
+    """Re-aggregate a sweep directory from its ``trials.json`` (no Ray needed). ValueError when
+    the file is not a whole, readable ``trials.json`` (truncated, or missing its keys)."""
     out = Path(out)
-    data = json.loads((out / "trials.json").read_text())
-    rows = aggregate(data["trials"], tuple(data["spec"]["scenarios"]), reps=reps)
-    write_outputs(out, rows, data["trials"])
+    path = out / "trials.json"
+    try:
+        data = json.loads(path.read_text())
+        trials, scenarios = data["trials"], tuple(data["spec"]["scenarios"])
+        if not isinstance(trials, list) or not all(isinstance(t, dict) for t in trials):
+            raise TypeError("'trials' is not a list of trial records")
+        rows = aggregate(trials, scenarios, reps=reps)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path} is not valid JSON (truncated or damaged: {exc}); re-create it with "
+                         f"--resume {out}") from None
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise ValueError(f"{path} is not a sweep's trials file (missing or malformed {exc}); re-create it with "
+                         f"--resume {out}") from None
+    write_outputs(out, rows, trials)
     return rows
 
 
@@ -852,6 +873,23 @@ def build_parser():
     return ap
 
 
+def _config_sets(ap, config, sets):
+    """The ``[set.<algo>]`` tables of a config file as ``{algo: {key: value}}``, or an argparse
+    error naming the key that is not such a table."""
+    if sets is None:
+        return {}
+    if not isinstance(sets, dict):
+        ap.error(f"--config {config}: set must be a table of tables, [set.<algo>] key = value "
+                 f"(algo one of {', '.join(RL_METHODS)}), got set = {sets!r}")
+    out = {}
+    for algo, kv in sets.items():
+        if not isinstance(kv, dict):
+            ap.error(f"--config {config}: set.{algo} must be a table of settings ([set.{algo}] key = value), "
+                     f"got {kv!r}")
+        out[algo] = dict(kv)
+    return out
+
+
 def _write_json(path, rows, records=None):
     cli.write_json(path, {"rows": rows, **({} if records is None else {"trials": records})})
 
@@ -863,7 +901,15 @@ def main(argv=None):
     if args.aggregate is not None:
         if not (args.aggregate / "trials.json").is_file():
             ap.error(f"--aggregate {args.aggregate}: no trials.json there")
-        rows = aggregate_dir(args.aggregate, reps=args.reps)
+        if args.json is not None and str(args.json) != "-" and (problem := cli.file_write_problem(args.json)):
+            ap.error(f"--json {args.json}: {problem}")
+        try:
+            rows = aggregate_dir(args.aggregate, reps=args.reps)
+        except ValueError as exc:
+            ap.error(f"--aggregate: {exc}")
+        except OSError as exc:
+            print(f"{ap.prog}: error: cannot write the aggregate of {args.aggregate}: {exc}", file=sys.stderr)
+            return cli.EXIT_FAILED
         print(markdown_table(rows))
         if args.json is not None:
             _write_json(args.json, rows)
@@ -884,7 +930,7 @@ def main(argv=None):
         unknown = sorted(set(conf) - set(CONFIG_KEYS))
         if unknown:
             ap.error(f"--config {args.config}: unknown keys {unknown}; allowed {sorted(CONFIG_KEYS)}")
-        overrides = {a: dict(v) for a, v in (conf.get("set") or {}).items()}
+        overrides = _config_sets(ap, args.config, conf.get("set"))
         try:
             sets = cli.parse_sets(args.set, algos=RL_METHODS)
         except ValueError as exc:
@@ -911,7 +957,14 @@ def main(argv=None):
         except (ValueError, TypeError) as exc:
             ap.error(str(exc))
         name = args.name or conf.get("name") or time.strftime("sweep-%Y%m%d-%H%M%S")
+        for key in ("name", "out"):
+            if conf.get(key) is not None and not isinstance(conf[key], str):
+                ap.error(f"--config {args.config}: {key} must be a string, got {conf[key]!r}")
+        if args.search and (len(spec.methods) != 1 or spec.methods[0] not in RL_METHODS or len(spec.envs) != 1):
+            ap.error("--search tunes one RL algorithm on one env: give one --method (ppo, sac, td3) and one --env")
         out = args.out or (Path(conf["out"]) if conf.get("out") else Path("sweeps") / name)
+    if args.json is not None and str(args.json) != "-" and (problem := cli.file_write_problem(args.json)):
+        ap.error(f"--json {args.json}: {problem}")
     try:
         res = run_sweep(spec, out, resume=args.resume is not None, address=args.address, num_cpus=args.num_cpus,
                         cpus_per_trial=args.cpus_per_trial, max_failures=args.max_failures,
@@ -922,6 +975,12 @@ def main(argv=None):
     except (FileNotFoundError, FileExistsError, ValueError) as exc:
         print(f"{ap.prog}: error: {exc}", file=sys.stderr)
         return cli.EXIT_USAGE
+    except OSError as exc:  # a file of the sweep that could not be written (a full disk, ...)
+        where = Path(exc.filename).parent if exc.filename else out
+        print(f"{ap.prog}: error: cannot write {exc.filename or 'a file of the sweep'}: {exc.strerror or exc}; "
+              f"what was written before is intact (Tune keeps the trials' results in {where}/tune: --resume "
+              f"{where} writes the outputs again once there is room)", file=sys.stderr)
+        return cli.EXIT_FAILED
     print()
     print(markdown_table(res.aggregate))
     if res.best:
