@@ -415,3 +415,213 @@ def test_every_task_has_a_configuration_for_every_algorithm():
                 assert cfg is CONFIGS[algo][first.id]
     with pytest.raises(ValueError, match="algo"):
         config_for("dqn", "hawkmoth")
+
+
+# --- settings and output locations refused before any work ----------------------------------------
+@pytest.mark.parametrize("setting, match", [
+    ("net_arch=0", "layer widths must be integers in [1, "),     # before: a zero-width layer, actions ignore the obs
+    ("net_arch=-3", "layer widths must be integers in [1, "),    # before: torch RuntimeError traceback
+    ("net_arch=64,0", "got 0"),
+    ("log_std_init=1000", "log_std_init must be in [-10, 2]"),   # before: NaN after 1024 steps, nothing saved
+    ("learning_rate=1e6", "learning_rate must be in (0, 0.1]"),
+    ("batch_size=1", "batch_size must be >= 2"),
+])
+def test_settings_out_of_their_documented_range_are_refused(setting, match, tmp_path, capsys):
+    with pytest.raises(SystemExit) as ex:
+        train.parse_args(["--set", setting, "--out", str(tmp_path / "o")])
+    assert ex.value.code == 2 and match in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("env, kwargs, match", [
+    ("bird_climb", '{"climb_m": 0.01}', "climb_m"),       # before: TypeError traceback when the env was built
+    ("hawkmoth", '{"perturbation": -1}', "perturbation must be"),
+    ("hawkmoth", '{"render_mode": "x"}', "render_mode must be"),
+    ("hawkmoth", '{"params": 3}', "params must be"),
+])
+def test_env_kwargs_are_checked_by_building_one_env(env, kwargs, match, tmp_path, capsys):
+    with pytest.raises(SystemExit) as ex:
+        train.parse_args(["--env", env, "--set", f"env_kwargs={kwargs}", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert ex.value.code == 2 and "--set env_kwargs=" in err and match in err and "Traceback" not in err
+    assert "raised from the environment creator" not in err
+
+
+@pytest.mark.parametrize("option", ["--tensorboard", "--json"])
+def test_unwritable_output_locations_are_refused_before_any_work(option, tmp_path, capsys):
+    # before: FileNotFoundError traceback (--tensorboard at the first log; --json after the whole run)
+    (tmp_path / "f").write_text("")  # (root ignores permissions: a file in the way)
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as ex:
+        train.parse_args([option, str(tmp_path / "f" / "sub"), "--out", str(out)])
+    assert ex.value.code == 2 and option in capsys.readouterr().err
+    assert not out.exists()  # refused before the run directory was made
+
+
+def test_a_task_without_a_tuned_configuration_says_what_is_missing(tmp_path, monkeypatch, capsys):
+    from controllers.agents import CONFIGS, SACConfig
+
+    assert train.parse_args(["--env", "bird_climb", "--algo", "sac", "--out", str(tmp_path / "a")]).env == "bird_climb"
+    for env_id in [k for k in CONFIGS["sac"] if "Bird" in k]:  # a flier with no tuned SAC setting at all
+        monkeypatch.delitem(CONFIGS["sac"], env_id)
+    with pytest.raises(SystemExit) as ex:
+        train.parse_args(["--env", "bird_climb", "--algo", "sac", "--out", str(tmp_path / "b")])
+    err = capsys.readouterr().err
+    # before: "allowed values: ..., bird_climb, ..." (the task was in the list it was refused from)
+    assert ex.value.code == 2 and "no tuned sac configuration for bird_climb" in err and "--set" in err
+    args = train.parse_args(["--env", "bird_climb", "--algo", "sac", "--set", "total_timesteps=1000",
+                             "--out", str(tmp_path / "c")])
+    assert args.overrides == {"total_timesteps": 1000}
+    assert train.config_for("sac", "bird_climb", untuned=True) == SACConfig()
+
+
+def test_help_says_saved_files_are_pickles_and_the_docstring_matches_the_configs():
+    from controllers.agents import CONFIGS
+
+    text = train.build_parser().format_help()
+    assert "pickles" in text and "trust" in text
+    n = CONFIGS["sac"]["flapenv/HawkmothHover-v0"].n_envs
+    assert f"(the native vector env, {n} members)" in train.__doc__  # before: 4 (the config has 8)
+
+
+# --- a resume never overwrites a later model, never relabels a run -----------------------------------
+def _named_run(base_run, root, name="hawkmoth__ppo__s0__20250101-000000"):
+    from controllers.agents import latest_pointer, point_latest
+
+    run = copy_run(base_run, root / name)
+    point_latest(latest_pointer(root, "hawkmoth", "ppo"), run)
+    return run
+
+
+def _files(d):
+    return {p: p.read_bytes() for p in Path(d).rglob("*") if p.is_file() and p.name != ".lock"}
+
+
+def test_resume_on_another_env_is_refused_and_forks_with_fork(base_run, tmp_path, monkeypatch, capsys):
+    from controllers.agents import latest_pointer, read_pointer
+
+    monkeypatch.setattr("controllers.agents.training.evaluate_controller", fake_evaluate())
+    runs = tmp_path / "runs"
+    run = _named_run(base_run, runs)
+    before = _files(run)
+    # before: accepted; overwrote the hover model, relabelled env_id, moved runs/hawkmoth__ppo/latest
+    with pytest.raises(SystemExit) as ex:
+        train.main(["--resume", str(run), "--env", "hawkmoth_altitude", "--timesteps", "1024"] + TINY)
+    assert ex.value.code == 2 and "--fork" in capsys.readouterr().err
+    assert train.main(["--resume", str(run), "--env", "hawkmoth_altitude", "--timesteps", "1024", "--fork",
+                       "--eval-freq", "0", "--checkpoint-freq", "0"] + TINY) == 0
+    assert _files(run) == before and read_pointer(latest_pointer(runs, "hawkmoth", "ppo")) == run.resolve()
+    forked = read_pointer(latest_pointer(runs, "hawkmoth_altitude", "ppo"))
+    assert forked.parent == runs.resolve() and forked.name.startswith("hawkmoth_altitude__ppo__s0__")
+    summ = strict_load(forked / "summary.json")
+    assert summ["env_id"] == "flapenv/HawkmothAltitude-v0" and summ["timesteps"] == 1024
+    assert summ["resumed_from"]["model_sha256"] == sha256(before[run / "model.zip"])
+
+
+def test_resume_from_an_earlier_model_into_its_run_is_refused(base_run, tmp_path, capsys):
+    run = copy_run(base_run, tmp_path / "run")
+    before = _files(run)
+    for earlier in (run / "best_model.zip", run / "checkpoints" / "ppo_256_steps.zip"):
+        # before: trained and replaced the run's later model.zip without a word
+        assert train.main(["--resume", str(earlier), "--timesteps", "1024"] + TINY) == 2
+        err = capsys.readouterr().err
+        assert "earlier model than" in err and "--fork" in err
+    assert _files(run) == before
+
+
+def test_resume_of_a_pointer_to_a_finished_run_says_what_it_is(base_run, tmp_path, capsys):
+    runs = tmp_path / "runs"
+    _named_run(base_run, runs)
+    killed = runs / "hawkmoth__ppo__s0__20250102-000000"  # a later run killed after its checkpoints
+    (killed / "checkpoints").mkdir(parents=True)
+    for f in ("ppo_256_steps.zip", "ppo_vecnormalize_256_steps.pkl", "ppo_512_steps.zip", "ppo_vecnormalize_512_steps.pkl"):
+        shutil.copy(base_run / "checkpoints" / f, killed / "checkpoints" / f)
+    shutil.copy(base_run / "progress.json", killed / "progress.json")
+    before = _files(runs)
+    # before: trained over the finished run (given --timesteps), or "already has 512 steps"
+    assert train.main(["--resume", str(runs / "hawkmoth__ppo" / "latest")] + TINY) == 2
+    err = capsys.readouterr().err
+    assert "is a finished run (512 of 512 steps" in err and "--timesteps above 512" in err
+    assert f"continue it with --resume {killed / 'checkpoints' / 'ppo_512_steps.zip'}" in err
+    # a run directory without model.zip names its newest checkpoint (before: "no saved model" only)
+    with pytest.raises(SystemExit):
+        train.parse_args(["--resume", str(killed)])
+    assert f"--resume {killed / 'checkpoints' / 'ppo_512_steps.zip'}" in capsys.readouterr().err
+    args = train.parse_args(["--resume", str(killed / "checkpoints" / "ppo_512_steps.zip"), "--timesteps", "1024"])
+    assert args.same_dir
+    train._check_resume(args)  # the newest model of its run: continues in place
+    with pytest.raises(train.RunError, match="earlier model"):
+        train._check_resume(train.parse_args(["--resume", str(killed / "checkpoints" / "ppo_256_steps.zip"),
+                                              "--timesteps", "1024"]))
+    assert _files(runs) == before
+
+
+# --- runs that die save what they have --------------------------------------------------------------
+def test_a_run_whose_policy_diverges_saves_its_checkpoint_and_a_failed_summary(tmp_path, monkeypatch, capsys):
+    import torch
+
+    from controllers.agents import builders
+
+    real = builders.make_model
+
+    def diverging(*a, **k):  # the first update leaves NaN weights (as learning_rate=1e6 did)
+        model = real(*a, **k)
+        update = model.train
+
+        def train_then_nan():
+            update()
+            with torch.no_grad():
+                for p in model.policy.parameters():
+                    p.fill_(float("nan"))
+        model.train = train_then_nan
+        return model
+    monkeypatch.setattr("controllers.agents.training.make_model", diverging)
+    out = tmp_path / "run"
+    rc = train.main(["--timesteps", "1024", "--n-envs", "2", "--checkpoint-freq", "256", "--eval-freq", "0",
+                     "--out", str(out), "--episodes", "2", "--no-progress"])
+    err = capsys.readouterr().err
+    # before: a ValueError traceback from torch after 1024 steps, no model, no summary
+    assert rc == 1 and "training failed at 2" in err and "non-finite" in err and "Traceback" not in err
+    assert "ppo_256_steps.zip" in err and not (out / "model.zip").exists()
+    summ = strict_load(out / "summary.json")
+    assert summ["status"] == "failed" and "diverged" in summ["error"] and summ["checkpoints"] == [256]
+    model, _, _ = load_pair(out / "checkpoints" / "ppo_256_steps.zip")  # the last good state loads
+    assert model.num_timesteps == 256 and not list(out.rglob("*.tmp"))
+
+
+def test_a_run_that_raises_mid_training_saves_its_model_marked_failed(tmp_path, monkeypatch, capsys):
+    def broken(*a, **k):
+        raise RuntimeError("evaluation env lost")
+    monkeypatch.setattr("controllers.agents.training.evaluate_controller", broken)
+    out = tmp_path / "run"
+    rc = train.main(["--timesteps", "1024", "--n-envs", "2", "--checkpoint-freq", "0", "--eval-freq", "256",
+                     "--out", str(out), "--episodes", "2", "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "RuntimeError: evaluation env lost" in err and "Traceback" not in err
+    summ = strict_load(out / "summary.json")
+    assert summ["status"] == "failed" and summ["timesteps"] == 256 and "evaluation env lost" in summ["error"]
+    model, _, _ = load_pair(out)
+    assert policy_digest(model) == summ["policy_sha256"] and summ["files"]["model.zip"] == sha256(
+        (out / "model.zip").read_bytes())
+
+
+# --- TensorBoard: the final evaluation, and a resumed run logging on; time over segments ------------
+def test_final_evaluation_is_logged_and_a_resumed_run_keeps_logging(tmp_path, monkeypatch, capsys):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    monkeypatch.setattr("controllers.agents.training.evaluate_controller", fake_evaluate(0.5))
+    out = tmp_path / "run"
+    base = ["--eval-freq", "0", "--checkpoint-freq", "0", "--n-envs", "2", "--episodes", "2", "--no-progress"]
+    assert train.main(["--timesteps", "256", "--out", str(out), "--tensorboard"] + base) == 0
+    capsys.readouterr()
+    assert train.main(["--resume", str(out), "--timesteps", "512"] + base) == 0  # no --tensorboard given again
+    text = capsys.readouterr().out
+    steps = []
+    for ev in sorted((out / "tb").rglob("events.out.tfevents.*")):
+        acc = EventAccumulator(str(ev)).Reload()
+        if "eval/success_rate" in acc.Tags()["scalars"]:
+            steps += [e.step for e in acc.Scalars("eval/success_rate")]
+    # before: no eval/* at all (the final evaluation was never logged), no events from the resumed run
+    assert sorted(steps) == [256, 512]
+    summ = strict_load(out / "summary.json")
+    assert summ["segments"] == 2 and summ["train_seconds_total"] > summ["train_seconds"] > 0
+    assert "over 2 segments (this one" in text  # before: the last segment's time only

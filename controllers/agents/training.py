@@ -238,7 +238,8 @@ def _env_kwargs_problem(env_id, env_kwargs):
         finally:
             env.close()
     except (ValueError, TypeError, gym.error.Error) as exc:
-        return f"{type(exc).__name__}: {exc}".splitlines()[0]
+        # (gymnasium re-raises with the whole kwargs dict appended: the env's own message says it)
+        return f"{type(exc).__name__}: {exc}".splitlines()[0].split(" was raised from the environment creator")[0]
     return None
 
 
@@ -593,10 +594,16 @@ def _run(args, sig, held, on_event):
     def save_progress(**extra):
         write(out / "progress.json", dumps(state(**extra)))
 
-    def save_model(path, extra=()):
+    def save_model(path, extra=(), new_best=None):
         # the replay buffer only with model.zip: it is large, and what --resume of the run needs
         files, _, _ = pair_files(model, env, path, replay_buffer=off_policy and path.name == "model.zip")
-        commit(files + list(extra))
+        extra = list(extra)
+        summ = _read_summary(out) if new_best is not None else {}
+        if summ.get("files"):  # a resumed run's summary goes on describing the best pair on disk
+            summ["files"].update({f: d for f, d in file_digests(files).items() if f.startswith("best_")})
+            summ["best"] = new_best
+            extra.append((out / "summary.json", dumps(summ)))
+        commit(files + extra)
         return files
 
     def evaluate_now(tag):
@@ -672,9 +679,10 @@ def _run(args, sig, held, on_event):
                 self.say(f"[{n}] success {res['success_rate']:.0%}, time in envelope {res['mean_time_in_envelope_s']:.2f} s, "
                          f"cost {res['mean_cost']:.3g}" + (" (new best)" if improved else ""))
                 if improved:
-                    save_model(out / "best_model.zip")
-                    best = {"timesteps": n, "success_rate": res["success_rate"],
-                            "mean_time_in_envelope_s": res["mean_time_in_envelope_s"]}
+                    new_best = {"timesteps": n, "success_rate": res["success_rate"],
+                                "mean_time_in_envelope_s": res["mean_time_in_envelope_s"]}
+                    save_model(out / "best_model.zip", new_best=new_best)
+                    best = new_best
                 save_progress()
             if self.next_ckpt is not None and n >= self.next_ckpt:
                 self.next_ckpt = next_multiple(n, ckpt_freq)
