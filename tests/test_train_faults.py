@@ -283,7 +283,8 @@ def fail_writes(monkeypatch):
     ("checkpoint", "ppo_512_steps.zip", 1, "full"),
     ("best model", "best_model.zip", 1, "full"),
     ("final save", "model.zip", 1, "unwritable"),
-    ("summary after the final evaluation", "summary.json", 2, "full"),
+    ("summary with the best model", "summary.json", 1, "full"),
+    ("summary after the final evaluation", "summary.json", 3, "full"),  # (2: the final save)
 ])
 def test_a_failed_save_at_each_save_point_leaves_a_loadable_resumable_run(small_run, tmp_path, monkeypatch,
                                                                            fail_writes, capsys, point, name, k, how):

@@ -211,8 +211,10 @@ def write_files(files) -> None:
     when all of them are written are they renamed over their targets, in the given order, back
     to back (a rename needs no space: a full disk cannot stop it half-way). Any failure before
     the renames (a full disk, a file too large, an unwritable directory) removes the temporaries
-    and leaves every target as it was; the ``OSError`` propagates."""
+    and leaves every target as it was; the ``OSError`` propagates, with the target it failed on
+    as its ``target`` attribute."""
     staged = []
+    path = None
     try:
         for path, data in files:
             path = Path(path)
@@ -224,6 +226,9 @@ def write_files(files) -> None:
                 os.fsync(fh.fileno())
         for tmp, path in staged:
             os.replace(tmp, path)
+    except OSError as exc:
+        exc.target = path  # the file that could not be written (``filename`` may be its temporary)
+        raise
     finally:
         for tmp, _ in staged:
             try:

@@ -815,7 +815,8 @@ class SaveFailed(Exception):
     """A save (one transaction of files) that could not be written; nothing of it landed."""
 
     def __init__(self, files, exc):
-        self.path = Path(files[-1][0]) if files else None
+        target = getattr(exc, "target", None) or (files[-1][0] if files else None)
+        self.path = Path(target) if target is not None else None
         self.exc = exc
         super().__init__(f"cannot write {self.path}: {_why(exc)}")
 
