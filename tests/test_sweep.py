@@ -310,3 +310,76 @@ def test_address_joins_a_running_cluster(tmp_path):
             head.kill()
         if marker.exists() and marker.read_text() != before:  # ray start's pointer to this (now gone) head
             marker.unlink()
+
+
+# --- refusals write nothing; damaged or unwritable files are clear errors (no Ray needed) ----------
+@pytest.mark.parametrize("text, match", [
+    ("set = 5\n", "set must be a table of tables"),              # before: AttributeError traceback
+    ("[set]\nppo = 5\n", "set.ppo must be a table of settings"),   # before: TypeError traceback
+    ('[set.ppo]\nlearning_rate = "fast"\n', "learning_rate"),
+    ('name = 3\n', "name must be a string"),
+])
+def test_config_set_tables_of_the_wrong_shape_are_usage_errors(text, match, tmp_path, capsys):
+    (tmp_path / "c.toml").write_text(text)
+    with pytest.raises(SystemExit) as ex:
+        sweep.main(["--config", str(tmp_path / "c.toml"), "--out", str(tmp_path / "s")])
+    err = capsys.readouterr().err
+    assert ex.value.code == 2 and match in err and "Traceback" not in err
+    assert not (tmp_path / "s").exists()
+
+
+def test_refused_search_writes_nothing_and_the_corrected_command_runs(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "s"
+    with pytest.raises(SystemExit) as ex:
+        sweep.main(["--search", "--env", "hawkmoth", "--method", "ppo", "sac", "--out", str(out)])
+    assert ex.value.code == 2 and "--search tunes one RL algorithm" in capsys.readouterr().err
+    # before: sweep.json written, then the corrected command refused ("already holds a sweep")
+    assert not out.exists()
+    started = []
+    monkeypatch.setattr(sweep, "_ray_init", lambda *a, **k: started.append(True) or (_ for _ in ()).throw(
+        RuntimeError("stop here")))
+    with pytest.raises(RuntimeError, match="stop here"):  # the corrected command gets as far as starting Ray
+        sweep.main(["--search", "--env", "hawkmoth", "--method", "ppo", "--out", str(out)])
+    assert started and json.loads((out / "sweep.json").read_text())["search"] is True
+
+
+@pytest.mark.parametrize("content, match", [
+    ('{"spec": {"scenarios": ["nominal"]}, "trials": [{"env": ', "not valid JSON"),  # truncated
+    ('{"trials": []}', "not a sweep's trials file"),
+    ('{"spec": {"scenarios": ["nominal"]}, "trials": 5}', "not a sweep's trials file"),
+])
+def test_aggregate_of_a_damaged_trials_file_is_a_clear_error(content, match, tmp_path, capsys):
+    (tmp_path / "trials.json").write_text(content)
+    # before: JSONDecodeError / KeyError traceback
+    with pytest.raises(SystemExit) as ex:
+        sweep.main(["--aggregate", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert ex.value.code == 2 and match in err and "Traceback" not in err
+
+
+def test_sweep_files_that_cannot_be_written_leave_nothing_half_done(tmp_path, capsys, monkeypatch):
+    import errno
+
+    (tmp_path / "f").write_text("")  # (root ignores permissions: a file in the way)
+    assert sweep.main(GRID + ["--out", str(tmp_path / "f" / "s")] + TINY) == 2
+    assert "not a writable directory" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        sweep.main(GRID + ["--out", str(tmp_path / "s"), "--json", str(tmp_path / "f" / "x.json")] + TINY)
+    assert "--json" in capsys.readouterr().err and not (tmp_path / "s").exists()
+    real_fsync = os.fsync
+
+    def full(fd):  # a full disk: every file's bytes fail to reach it
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(os, "fsync", full)
+    assert sweep.main(GRID + ["--out", str(tmp_path / "s")] + TINY) == 1  # the spec file
+    err = capsys.readouterr().err
+    assert "cannot write" in err and "No space left" in err and "Traceback" not in err
+    assert not list((tmp_path / "s").iterdir())
+    # trials.json of a finished sweep: the previous one stays whole
+    spec = SweepSpec(envs=("hawkmoth",), methods=("averaged_lqr",), seeds=(0,))
+    (tmp_path / "s" / "trials.json").write_text('{"old": true}')
+    with pytest.raises(OSError):
+        sweep._finish(tmp_path / "s", spec, [], 1.0, reps=10)
+    monkeypatch.setattr(os, "fsync", real_fsync)
+    assert json.loads((tmp_path / "s" / "trials.json").read_text()) == {"old": True}
+    assert not [p for p in (tmp_path / "s").iterdir() if p.name.endswith(".tmp")]
