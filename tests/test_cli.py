@@ -146,3 +146,13 @@ def test_video_of_any_task_and_controller_with_json(tmp_path, capsys):
     with pytest.raises(SystemExit) as ex:  # a frame count that does not divide a decision's RK4 steps
         video.main(["--env", "bird", "--out", str(out), "--frames-per-decision", "7", "--decisions", "1"])
     assert ex.value.code == 2 and "render_frames_per_decision" in capsys.readouterr().err
+
+
+def test_write_location_checks_name_the_problem_and_touch_nothing(tmp_path):
+    (tmp_path / "f").write_text("")  # (root ignores permissions: a file in the way)
+    assert cli.dir_write_problem(tmp_path / "new" / "dir") is None and (tmp_path / "new" / "dir").is_dir()
+    assert not list((tmp_path / "new" / "dir").iterdir())  # the probe file is gone
+    assert cli.dir_write_problem(tmp_path / "f" / "sub")  # "Not a directory"
+    assert cli.file_write_problem(tmp_path / "out.json") is None and not (tmp_path / "out.json").exists()
+    assert cli.file_write_problem(tmp_path / "new") == "is a directory"
+    assert cli.file_write_problem(tmp_path / "f" / "x.json")

@@ -95,6 +95,7 @@ its maker put in it. Resume (and evaluate) only files from sources you trust.
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -161,6 +162,8 @@ def build_parser():
     ap.add_argument("--fork", action="store_true",
                     help="with --resume: continue the model as a new run in a new directory (needed to continue it "
                          "on another --env, or from an earlier model of a run that went on)")
+    # (the sweep's retries: continue from the last reported checkpoint, whatever the failed attempt left)
+    ap.add_argument("--replace-later", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--scalar-envs", action="store_true", help="SB3 make_vec_env over the scalar env instead of the native vector env")
     ap.add_argument("--progress-every", type=cli.number_type(0), default=30.0, metavar="SECONDS",
                     help="when stdout is not a terminal: a progress line every this many seconds (0: none)")
@@ -394,7 +397,7 @@ def _check_resume(args):
         raise RunError(msg)
     if summ.get("complete"):
         args.notes.append(f"continuing the finished run {src_dir} from {have:,} to {target:,} steps")
-    if not args.same_dir:
+    if not args.same_dir or args.replace_later:
         return
     newest = _newest_model_of(args.out)
     if newest is not None and newest[0].resolve() != args.resume.resolve():
@@ -460,7 +463,8 @@ def _hms(s):
 # ---------------------------------------------------------------------------------------------
 def main(argv=None, *, on_event=None, handle_signals=True):
     """Run ``train.py`` with the command line ``argv`` (default ``sys.argv[1:]``) and return its
-    exit status (0 done, 2 refused, 3 ``--out`` locked, 128 + signal when interrupted).
+    exit status (0 done, 1 failed — a save that could not be written, or training that died —, 2
+    refused, 3 ``--out`` locked, 128 + signal when interrupted).
 
     For callers that drive training (``controllers.sweep``): ``on_event(event, data)`` is called
     with ``"progress"`` after each periodic evaluation or checkpoint (``data``: ``timesteps``,
@@ -696,7 +700,10 @@ def _run(args, sig, held, on_event):
                 save_progress()
                 self.say(f"[{n}] checkpoint checkpoints/{algo}_{n}_steps.zip")
             if res is not None or ckpt is not None:
-                on_event("progress", {"timesteps": n, "evaluation": res, "checkpoint": ckpt})
+                try:
+                    on_event("progress", {"timesteps": n, "evaluation": res, "checkpoint": ckpt})
+                except Exception as exc:  # the caller's own: it ends the run, nothing more saved
+                    raise _FromCaller(exc) from exc
             return not sig.requested
 
         def close(self):
@@ -715,6 +722,9 @@ def _run(args, sig, held, on_event):
                     tb_log_name=algo)
     except KeyboardInterrupt:  # during a periodic evaluation
         interrupted = "periodic evaluation"
+    except _FromCaller as exc:
+        env.close()
+        raise exc.error from None
     except SaveFailed as exc:  # a checkpoint or best model that could not be written
         failure = exc
     except Exception as exc:  # noqa: BLE001  (training died: NaN in the policy, an error in an env, ...)
@@ -809,6 +819,14 @@ def _log_evaluation(logger, res, step):
     for k in ("success_rate", "mean_time_in_envelope_s", "mean_cost", "mean_effort"):
         logger.record(f"eval/{k.replace('mean_time', 'time')}", res[k])
     logger.dump(step)  # as SB3's EvalCallback: at this step
+
+
+class _FromCaller(Exception):
+    """An exception raised by the caller's ``on_event``, carried out of SB3's loop unchanged."""
+
+    def __init__(self, error):
+        self.error = error
+        super().__init__(str(error))
 
 
 class SaveFailed(Exception):

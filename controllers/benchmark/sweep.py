@@ -345,7 +345,8 @@ def _rl_trial(config):
             _copy_into(d, run_dir)
         trained = meta["model"] == "model.zip"
         if not trained:
-            argv += ["--resume", str(run_dir / meta["model"])]
+            # (from the last reported checkpoint, over whatever the failed attempt saved after it)
+            argv += ["--resume", str(run_dir / meta["model"]), "--replace-later"]
         _log_attempt(config, resumed_from=meta["model"])
     else:
         if training.existing_run_files(run_dir):  # an attempt that failed before its first checkpoint
