@@ -48,7 +48,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from flapenv.jsonio import dumps, write_atomic
+from flapenv.jsonio import dumps
 
 from .builders import algo_class
 

@@ -172,6 +172,7 @@ def build_parser():
                          "but while another process holds a core they stall: the default PPO run took 3.0 min "
                          "instead of 0.3)")
     cli.add_no_progress(ap)
+    cli.add_trust_pickles(ap)
     cli.add_json(ap, help="also write the run's summary (summary.json) as strict JSON to PATH (-: stdout)")
     cli.add_set(ap, help="override a setting of the tuned configuration (repeatable), e.g. learning_rate=1e-3, "
                          "net_arch=128,128, env_kwargs='{\"perturbation\": 1.0}' (or ppo.learning_rate=1e-3, "
@@ -539,7 +540,7 @@ def _run(args, sig, held, on_event):
     if args.resume is not None:
         try:
             model, vn, resumed = load_pair(args.resume, env=env, algo=algo, tensorboard_log=tb,
-                                           replay_buffer=off_policy)
+                                           replay_buffer=off_policy, trust_pickles=args.trust_pickles)
         except (FileNotFoundError, ValueError) as exc:
             raise RunError(f"--resume: {exc}") from None
         if tuple(vn.observation_space.shape) != tuple(env.observation_space.shape):

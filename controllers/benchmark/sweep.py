@@ -92,7 +92,7 @@ from controllers import registry as controllers_registry
 from controllers.agents import training
 from controllers.agents.configs import ALGOS, config_for, with_overrides
 from controllers.agents.policy import SB3Policy
-from controllers.agents.storage import vecnormalize_path
+from controllers.agents.storage import pair_record_path, vecnormalize_path
 from controllers.benchmark.episodes import evaluate_controller
 from controllers.benchmark.evaluate import SCENARIOS
 
@@ -360,7 +360,8 @@ def _rl_trial(config):
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
             rel = model_path.relative_to(run_dir)
-            for f in (rel, vecnormalize_path(rel), Path("progress.json"), Path("summary.json")):
+            # the pair record too: a checkpoint restored into a fresh directory is checked by it
+            for f in (rel, vecnormalize_path(rel), pair_record_path(rel), Path("progress.json"), Path("summary.json")):
                 if (run_dir / f).exists():
                     (tmp / f).parent.mkdir(parents=True, exist_ok=True)
                     shutil.copy2(run_dir / f, tmp / f)
