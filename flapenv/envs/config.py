@@ -3,6 +3,7 @@ disturbance arguments, seeds and actions (the checks that run before anything is
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -15,7 +16,7 @@ from .realism import Realism, parse_realism
 from .tasks import build_task
 
 __all__ = ["EnvConfig", "ResetOptions", "RESET_OPTIONS", "CONFIG_ARGUMENTS", "make_config", "parse_perturbation",
-           "parse_size", "parse_disturbance", "check_seed", "check_action", "task_arguments",
+           "parse_size", "parse_disturbance", "check_seed", "check_action", "check_gusts", "task_arguments",
            "make_task_and_config", "CONFIG_DEFAULTS"]
 
 #: Keys accepted in ``reset(options=...)`` (the vector env also takes ``reset_mask``).
@@ -98,6 +99,35 @@ def make_config(task, *, decisions_per_wingbeat, perturbation, perturbation_dire
     randomize = task.check_randomize(randomize)
     realism = parse_realism(realism, task.state_names)
     return EnvConfig(D, pert, direction, gust, turbulence, randomize, realism, gust_schedule)
+
+
+def check_gusts(cfg: EnvConfig, core, max_episode_steps: Optional[int]):
+    """Refuse gusts the flier would never feel (ValueError naming the numbers): a gust shorter
+    than one RK4 step ``core.h`` (the wind is sampled at the steps' midpoints, so it may fall
+    between two samples), or one that begins only after the episode of ``max_episode_steps``
+    decisions (of ``core.dt`` each) has ended (None: no episode limit, only the first check)."""
+    h = core.h
+    T = None if max_episode_steps is None else max_episode_steps * core.dt
+    g, gs = cfg.gust, cfg.gust_schedule
+    for name, gust in (("gust", g), ("gust_schedule", gs)):
+        if gust is not None and gust.duration < h:
+            raise ValueError(f"{name} duration {gust.duration:g} s is shorter than one integration step ({h:.6g} s = "
+                             f"1/{core.nodes} wingbeat): it would never be felt; give at least {h:.6g} s")
+    if T is None:
+        return
+    when = f"the episode ends at {T:.6g} s ({max_episode_steps} decisions of {core.dt:.6g} s)"
+    if g is not None:
+        first = g.start if g.start is not None else g.start_range[0]
+        if first >= T:
+            what = f"start {g.start:g} s" if g.start is not None else f"start_range {tuple(g.start_range)} s"
+            raise ValueError(f"gust {what} begins after {when}: it would never be felt")
+    if gs is not None:
+        last = gs.first + (gs.count - 1) * gs.spacing  # the last gust's window opens here
+        if last >= T:
+            late = int(gs.count - max(0, math.ceil((T - gs.first) / gs.spacing)))
+            raise ValueError(f"gust_schedule: {late} of its {gs.count} gusts begin after {when} (windows from first "
+                             f"{gs.first:g} s every spacing {gs.spacing:g} s; the last opens at {last:.6g} s): they "
+                             f"would never be felt; lower count, spacing or first")
 
 
 def check_seed(seed):

@@ -5,8 +5,10 @@ was applied is reported in ``info`` when an option is on.
 
 Sensors
     ``obs_noise``: Gaussian noise on the measured deviation, per-state standard deviations in
-    physical units (the state's own: m, rad, m/s, rad/s); ``obs_delay``: the observation is
-    that of ``k`` decisions ago.
+    physical units (the state's own: m, rad, m/s, rad/s), on every observation including the
+    first one of each episode (reset and autoreset); ``obs_delay``: the observation is that of
+    ``k`` decisions ago (the first ``k`` observations of an episode repeat its first, noisy,
+    measurement).
 Actuators
     ``act_noise``: Gaussian disturbance added to the commanded action (normalised units, ±1 =
     the action range); ``act_delay``: the command reaches the actuator ``k`` decisions later;
@@ -175,4 +177,6 @@ class RealismState:
             self.obs_buf[:, :-1] = self.obs_buf[:, 1:]
             self.obs_buf[:, -1] = obs
             obs = self.obs_buf[:, 0].copy()
+        else:
+            self.obs_buf[:, 0] = obs  # the last measurement (what a partial reset hands out)
         return obs

@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from .. import checks, registry
 from ..models.protocol import Mods
-from .config import check_action, check_seed, make_task_and_config
+from .config import check_action, check_gusts, check_seed, make_task_and_config
 from .control import ControlModel
 from .manual import manual
 from .simulation import SUCCESS_RADIUS, FlierCore
@@ -50,6 +50,8 @@ class FlierEnv(gym.Env):
         self.task_spec = spec
         self.task, self.cfg = make_task_and_config(spec, arguments)
         self.core = FlierCore(self.task, self.cfg, 1)
+        # the episode length the registration's TimeLimit gives this task (gym.make)
+        check_gusts(self.cfg, self.core, spec.max_episode_steps)
         self.observation_space, self.action_space = observation_and_action_spaces(self.core)
         self.render_mode = render_mode
         m = self.core.m
@@ -88,10 +90,10 @@ class FlierEnv(gym.Env):
         super().reset(seed=seed)
         self.core.reset_members(self._zero, [self.np_random], options)
         self._u = self.task.u_trim.copy()
-        obs, dev = self.core.observe()
+        _, dev = self.core.observe()
         if self.render_mode in ("human", "rgb_array_list"):
             self._frames = [self._draw()]
-        return obs[0], self._info(dev)
+        return self.core.measured()[0], self._info(dev)
 
     def step(self, action):
         a = check_action(self.task, action, self._shape)[None]

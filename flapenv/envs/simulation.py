@@ -222,7 +222,31 @@ class FlierCore:
         self.input_margin[idx] = 1.0
         self.applied[idx] = 0.0
         if self.rs is not None:
-            self.rs.reset(idx, self.observe(idx)[0])
+            self.rs.reset(idx, self._first_measurement(idx, U))
+
+    def _first_measurement(self, idx, U):
+        """The observation members ``idx`` measure at their reset (what the delay line starts
+        with): through the sensor model when ``obs_noise`` is on. Its normals come from a
+        generator seeded by the member's reset draws ``U`` (one row per member), so the episode
+        start is as random and as reproducible as the reset itself, equal in the scalar and the
+        vector env, and the member's own stream (dynamics, later noise) is that of the same seed
+        without sensor noise at the reset."""
+        obs, dev = self.observe(idx)
+        sd = self.realism.obs_noise
+        if sd is None:
+            return obs
+        n = self.task.n_state
+        z = np.stack([np.random.default_rng(np.ascontiguousarray(u).view(np.uint64)).standard_normal(n) for u in U])
+        meas = dev + sd * z
+        obs[:, :n] = np.clip(meas / self.scale, -self.obs_bound, self.obs_bound)
+        return obs
+
+    def measured(self, idx=slice(None)):
+        """The observations members ``idx`` hand out now: the sensor model's last output with
+        sensor realism on (noisy, delayed), else the exact :meth:`observe`."""
+        if self.rs is not None and self.rs.r.sensors:
+            return self.rs.obs_buf[idx, 0].copy()
+        return self.observe(idx)[0]
 
     # -- step -----------------------------------------------------------------------------------
     def _wind(self):
