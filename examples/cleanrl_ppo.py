@@ -109,12 +109,11 @@ def train(args):
     opt = torch.optim.Adam(agent.parameters(), lr=args.learning_rate, eps=1e-5)
 
     N, T = args.num_envs, args.num_steps
-    batch = N * T
-    minibatch = max(1, batch // args.num_minibatches)
-    iterations = max(1, args.total_timesteps // batch)
+    minibatch = max(1, N * T // args.num_minibatches)
+    iterations = max(1, args.total_timesteps // (N * T))
     obs_b = torch.zeros((T, N, n_obs))
     act_b = torch.zeros((T, N, n_act))
-    logp_b, rew_b, done_b, val_b = (torch.zeros((T, N)) for _ in range(4))
+    logp_b, rew_b, done_b, val_b, valid_b = (torch.zeros((T, N)) for _ in range(5))
 
     obs, _ = envs.reset(seed=args.seed)
     obs = torch.as_tensor(obs, dtype=torch.float32)
@@ -123,19 +122,25 @@ def train(args):
     for it in range(1, iterations + 1):
         opt.param_groups[0]["lr"] = args.learning_rate * (1.0 - (it - 1.0) / iterations)
         for t in range(T):
-            obs_b[t], done_b[t] = obs, done
+            # next-step autoreset: the step after an episode's last one only resets that member
+            # (its action is ignored, its reward 0): not a transition to learn from
+            obs_b[t], done_b[t], valid_b[t] = obs, done, 1.0 - done
             with torch.no_grad():
                 action, logp, _, value = agent.get_action_and_value(obs)
             act_b[t], logp_b[t], val_b[t] = action, logp, value.flatten()
             obs, reward, term, trunc, info = envs.step(action.numpy())
             steps += N
-            rew_b[t] = torch.as_tensor(reward, dtype=torch.float32)
             obs = torch.as_tensor(obs, dtype=torch.float32)
+            reward = torch.as_tensor(reward, dtype=torch.float32)
+            cut = torch.as_tensor(trunc & ~term)
+            if cut.any():  # a time limit is not a failure: bootstrap from the last observation
+                with torch.no_grad():
+                    reward[cut] += args.gamma * agent.get_value(obs[cut]).flatten()
+            rew_b[t] = reward
             done = torch.as_tensor(np.logical_or(term, trunc), dtype=torch.float32)
             if "episode" in info:
                 returns += list(info["episode"]["r"][info["_episode"]])
-        # generalised advantage estimation (next-step autoreset: a done step's successor is a
-        # reset step, so the bootstrap stops at done)
+        # generalised advantage estimation (the bootstrap stops at an episode's last step)
         with torch.no_grad():
             next_value = agent.get_value(obs).flatten()
             adv = torch.zeros_like(rew_b)
@@ -147,10 +152,13 @@ def train(args):
                 adv[t] = last = delta + args.gamma * args.gae_lambda * nonterminal * last
             ret = adv + val_b
         b_obs, b_act = obs_b.reshape(-1, n_obs), act_b.reshape(-1, n_act)
-        b_logp, b_adv, b_ret, b_val = logp_b.reshape(-1), adv.reshape(-1), ret.reshape(-1), val_b.reshape(-1)
+        keep = valid_b.reshape(-1) > 0
+        b_obs, b_act = b_obs[keep], b_act[keep]
+        b_logp, b_adv, b_ret = logp_b.reshape(-1)[keep], adv.reshape(-1)[keep], ret.reshape(-1)[keep]
+        n = b_obs.shape[0]
         for _ in range(args.update_epochs):
-            perm = torch.randperm(batch)
-            for s in range(0, batch, minibatch):
+            perm = torch.randperm(n)
+            for s in range(0, n, minibatch):
                 mb = perm[s:s + minibatch]
                 _, logp, entropy, value = agent.get_action_and_value(b_obs[mb], b_act[mb])
                 ratio = torch.exp(logp - b_logp[mb])

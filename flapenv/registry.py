@@ -304,8 +304,9 @@ _HAWKMOTH = FlierSpec(
                         lo_open=True),),
     trim_adjusts="the hover solve sets the torque harmonics ``(U1, U2)`` (inputs, not parameters; "
                  "U2 = 0 by the pure-cosine gauge): every ``params`` field is flown as given. "
-                 "``env.unwrapped.task.u_trim`` (= ``trim.inputs``) is what is flown at zero action; "
-                 "``flier.u_nominal`` stays the paper's reference torque (U†, 0)",
+                 "``env.unwrapped.task.u_trim`` (= ``trim.inputs``) is what is flown at zero action, and "
+                 "``env.unwrapped.task.flier.u_nominal`` reports it too (the paper's reference torque U† "
+                 "stays ``params.U_dagger``)",
     render_scale=0.16,
     render_slow_motion=10.0,
     render_slow_motion_doc="a 38 ms wingbeat lasts 0.38 s on screen",

@@ -9,10 +9,11 @@ step's overhead); here they are one call.
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
-from ..models._jit import njit
+from ..models._jit import CACHE_ENABLED, njit
 
 
 @njit
@@ -84,6 +85,40 @@ def observe(x, k, nodes, x_ref, scale, bound, a, obs, dev):
         obs[i, n + 1] = math.sin(ph)
         for j in range(na):
             obs[i, n + 2 + j] = a[i, j]
+
+
+_ANNOUNCED = set()
+
+
+def announce_compile(flier: str) -> None:
+    """One line on stderr when the compiled kernels of ``flier`` (and the env's own) are about
+    to be compiled rather than loaded from numba's on-disk cache (first process after an
+    install or an edit: tens of seconds without a word otherwise). Silent on a cache hit; the
+    check reads the kernels' cache index files only (milliseconds)."""
+    if flier in _ANNOUNCED:
+        return
+    _ANNOUNCED.add(flier)
+    from numba.core.registry import CPUDispatcher
+
+    keys = (f".{flier}", f"_{flier}")
+    cold = []
+    for name, mod in list(sys.modules.items()):
+        if mod is None or not name.startswith("flapenv.") or not (name == __name__ or any(k in name for k in keys)):
+            continue
+        for attr, fn in list(vars(mod).items()):
+            if not isinstance(fn, CPUDispatcher) or getattr(fn, "__module__", None) != name or fn.signatures:
+                continue
+            index = getattr(getattr(fn, "_cache", None), "_cache_file", None)
+            try:
+                hit = index is not None and bool(index._load_index())
+            except Exception:  # an unreadable index: numba recompiles too
+                hit = False
+            if not hit:
+                cold.append(attr)
+    if cold:
+        where = "cached on disk for later processes" if CACHE_ENABLED else "kept in memory only (no writable cache)"
+        print(f"flapenv: compiling the {flier} kernels once (this can take tens of seconds; "
+              f"{where})", file=sys.stderr, flush=True)
 
 
 def warm_up():

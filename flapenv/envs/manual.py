@@ -22,14 +22,15 @@ from .realism import REALISM_KEYS
 from .simulation import SUCCESS_RADIUS
 from .tasks import load_class
 
-__all__ = ["manual", "COMMON_ARGS_DOC", "INFO_DOC"]
+__all__ = ["manual", "COMMON_ARGS_DOC", "INFO_DOC", "VECTOR_DOC"]
 
 #: The rendering arguments of the scalar env (``{slow}``: the flier's default slow motion).
 COMMON_ARGS_DOC = """``realism=None`` (sensor noise and delay,
 actuator noise, delay and first-order lag, and continuing through envelope violations at a
 cost: a dict of :data:`flapenv.envs.realism.REALISM_KEYS` ({realism_keys}), documented in
 :mod:`flapenv.envs.realism`; all off by default, seeded), ``render_mode`` (``"human"``,
-``"rgb_array"``, ``"rgb_array_list"``), ``render_width=600``, ``render_height=400``,
+``"rgb_array"``, ``"rgb_array_list"``), ``render_width=600``, ``render_height=400`` (frame size
+in pixels; ``width``/``height`` as Gymnasium's MuJoCo envs name them are accepted too),
 ``render_frames_per_decision=1`` (frames inside each decision with
 ``render_mode="rgb_array_list"``), ``render_slow_motion`` (``metadata["render_fps"]`` =
 frames per decision / (decision interval × slow motion); default ×{slow:g}: {slow_doc}).
@@ -49,9 +50,25 @@ per action, ``1 − |aⱼ|``; negative = violated), ``constraint_violation``, an
 realism on ``applied_action``.
 
 ## Invalid input
-Non-finite actions are refused with a ``ValueError`` before anything is integrated (the
+Actions outside ``[-1, 1]`` are clipped to it, silently (no warning, as Gymnasium's Box
+convention): the physics, the reward's effort term and the previous-action observation slots
+see the clipped action, while ``info["constraint_margin"]`` reports the *commanded* one
+(``1 − |aⱼ| < 0`` when clipped). Non-finite actions are refused with a ``ValueError`` before anything is integrated (the
 state is unchanged); unknown arguments and reset options, out-of-range randomisation and
 malformed disturbances raise ``ValueError``/``TypeError`` naming the argument."""
+
+
+#: The native vector env's section of every manual.
+VECTOR_DOC = """``gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")`` steps all members in
+one compiled call (member ``i`` seeded with ``seed + i``: a one-member vector env reproduces the
+scalar env). ``autoreset_mode="same_step"`` (the default, as in earlier releases, and what
+stable-baselines3 and :class:`flapenv.envs.sb3.SB3VecEnv` need): a finished member is reset
+inside the same ``step``, its last observation and info in ``infos["final_obs"]`` /
+``infos["final_info"]``. ``autoreset_mode="next_step"`` (Gymnasium's own default, what the
+``gymnasium.wrappers.vector`` wrappers such as ``NormalizeObservation`` and CleanRL-style loops
+expect; ``examples/cleanrl_ppo.py``): ``step`` returns a finished member's last observation and
+the next ``step`` resets it (its action ignored, reward 0). ``metadata["autoreset_mode"]`` says
+which; both modes run the same episodes."""
 
 
 def _g(v) -> str:
@@ -120,7 +137,8 @@ def manual(name: str) -> str:
         ranges[0] = notes["action"]
     parts += ["", "## Action space", f"``Box(-1, 1, ({n_a},), float32)``: " + f.action_doc.format(**v), "",
               _table(("index", "action", "physical range"),
-                     [(i, lab, r) for i, (lab, r) in enumerate(zip(f.action_labels, ranges))])]
+                     [(i, lab, r) for i, (lab, r) in enumerate(zip(f.action_labels, ranges))]), "",
+              "Actions outside ``[-1, 1]`` are clipped to it (see *Invalid input*)."]
 
     rows = [(i, f"({s} − {s}*)/{sc:g}", f"{m} deviation / {sc:g} {u}", f"±{b:g}")
             for i, (s, m, u, sc, b) in enumerate(zip(f.state_labels, f.state_meanings, f.state_units, scale,
@@ -185,6 +203,7 @@ def manual(name: str) -> str:
         args.append("fixed by this id: " + ", ".join(f"``{k}={x!r}``" for k, x in spec.fixed.items()))
     parts += ["", "## Arguments", ", ".join(args) + ", " + COMMON_ARGS_DOC.format(
         realism_keys=", ".join(REALISM_KEYS), slow=f.render_slow_motion, slow_doc=f.render_slow_motion_doc)]
+    parts += ["", "## Vector env", VECTOR_DOC]
     parts += ["", "## Version history", "* v0: initial version."]
     return "\n".join(parts) + "\n"
 

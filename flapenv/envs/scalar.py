@@ -14,6 +14,7 @@ from ..models.protocol import Mods
 from .config import check_action, check_gusts, check_seed, make_task_and_config
 from .control import ControlModel
 from .manual import manual
+from .render import display_title
 from .simulation import SUCCESS_RADIUS, FlierCore
 
 __all__ = ["FlierEnv", "observation_and_action_spaces"]
@@ -26,6 +27,14 @@ def observation_and_action_spaces(core: FlierCore):
     obs = spaces.Box(-hi, hi, dtype=np.float32)
     act = spaces.Box(-1.0, 1.0, shape=(n_a,), dtype=np.float32)
     return obs, act
+
+
+def _one_of(name, short, long, default):
+    """The value of a size given as ``name`` or ``render_name`` (both: they must agree)."""
+    if short is not None and long is not None and short != long:
+        raise ValueError(f"{name}={short!r} and render_{name}={long!r} disagree; give one of them")
+    v = short if short is not None else long
+    return default if v is None else v
 
 
 class FlierEnv(gym.Env):
@@ -42,9 +51,13 @@ class FlierEnv(gym.Env):
 
     metadata = {"render_modes": ["human", "rgb_array", "rgb_array_list"], "render_fps": 30}
 
-    def __init__(self, render_mode: Optional[str] = None, *, task: str = "hawkmoth", render_width=600,
-                 render_height=400, render_frames_per_decision=1, render_slow_motion=None, **arguments):
+    def __init__(self, render_mode: Optional[str] = None, *, task: str = "hawkmoth", render_width=None,
+                 render_height=None, render_frames_per_decision=1, render_slow_motion=None, width=None, height=None,
+                 **arguments):
         spec = registry.task(task)
+        # ``width``/``height`` as Gymnasium's MuJoCo envs name them; ``render_*`` as before
+        render_width = _one_of("width", width, render_width, 600)
+        render_height = _one_of("height", height, render_height, 400)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.task_spec = spec
@@ -71,6 +84,7 @@ class FlierEnv(gym.Env):
         self._slow = slow
         self.metadata = dict(type(self).metadata, render_fps=F / (self.core.dt * self._slow))
         self._renderer = None
+        self._ended = None  # why the episode terminated (the frames say it), or None
         self._frames = []
         self._u = self.task.u_trim.copy()
         self._shape = (self.task.n_action,)
@@ -90,6 +104,7 @@ class FlierEnv(gym.Env):
         super().reset(seed=seed)
         self.core.reset_members(self._zero, [self.np_random], options)
         self._u = self.task.u_trim.copy()
+        self._ended = None
         _, dev = self.core.observe()
         if self.render_mode in ("human", "rgb_array_list"):
             self._frames = [self._draw()]
@@ -103,6 +118,8 @@ class FlierEnv(gym.Env):
         sub = self._sub_frames_start() if self.render_mode in ("human", "rgb_array_list") else None
         obs, rew, term, dev, ok = self.core.step(a, noise, z)
         self._u = self.task.u_trim + self.core.applied[0] * self.task.action_scale + self.core.u_offset[0]
+        if term[0]:
+            self._ended = self._why_terminated(bool(ok[0]))
         if sub is not None:
             self._frames = self._sub_frames(*sub)
         info = self._info(dev)
@@ -126,6 +143,13 @@ class FlierEnv(gym.Env):
         fc = c.P_inv[k] @ d
         return {"phase": k / c.nodes, "wingbeat": int(c.beat[0]), "deviation": d,
                 "floquet_coordinates": np.stack([fc.real, fc.imag], axis=-1)}
+
+    def _why_terminated(self, ok: bool) -> str:
+        if not ok:
+            return "integration not finite"
+        labels = self.task.spec.state_labels
+        out = [labels[i] for i in np.flatnonzero(self.core.state_margin[0] < 0)]
+        return (", ".join(out) + " outside the envelope") if out else "envelope left"
 
     # -- rendering ------------------------------------------------------------------------------
     def _sub_frames_start(self):
@@ -153,6 +177,7 @@ class FlierEnv(gym.Env):
 
     def _draw(self, x=None, k=None, t_ep=None, beat=None):
         c = self.core
+        now = x is None  # the current state (not a sub-instant re-integrated for display)
         x = c.x[0] if x is None else x
         k = int(c.k[0]) if k is None else int(k)
         t_ep = float(c.t_episode[0]) if t_ep is None else t_ep
@@ -164,16 +189,20 @@ class FlierEnv(gym.Env):
 
             self._renderer = SideViewRenderer(*self._render_size, mode=self.render_mode if self.render_mode == "human"
                                               else "rgb_array", fps=self.metadata["render_fps"],
-                                              metres_across=self.render_scale, title=self.task.name)
+                                              metres_across=self.render_scale, title=display_title(self.task.name))
         t = float(c.t_grid[k])
         ref = c.x_ref[k]
         lines = self.task.side_view(t, x, self._u)
         ghost = self.task.side_view(t, ref, self.task.u_trim)
         centre = self.task.view_centre(t, ref)
         hud = {"time_s": t_ep, "wingbeat": beat, "phase": k / c.nodes, "actions": c.a_prev[0],
-               "action_names": self.task.action_names}
-        title = self.task.name + (f"  (slow motion ×{self._slow:g})" if self._slow != 1 else "")
-        return self._renderer.frame(lines, ghost, centre, title, hud)
+               "action_labels": self.task.action_labels(), "legend": self.task.legend,
+               "terminated": self._ended if now else None}
+        ref_speed = c.wind_scale()
+        if ref_speed is not None:
+            hud["wind"], hud["wind_ref"] = c.wind_at(t_ep), ref_speed
+        title = display_title(self.task.name) + (f"  (slow motion ×{self._slow:g})" if self._slow != 1 else "")
+        return self._renderer.frame(lines, ghost, centre, title, hud, inset=self.task.top_view(t, x, self._u))
 
     def render(self):
         if self.render_mode is None:

@@ -264,6 +264,30 @@ class FlierCore:
             w += self.turb[:, None, :]
         return w * self.wind_mask
 
+    def wind_at(self, t_episode: float, i: int = 0) -> np.ndarray:
+        """The wind (forward, down) [m/s] member ``i`` feels at episode time ``t_episode``."""
+        g, tb, gs = self.cfg.gust, self.cfg.turbulence, self.cfg.gust_schedule
+        ts = np.array([[float(t_episode)]])
+        w = np.zeros((1, 1, 2))
+        if g is not None:
+            w += g.wind(ts, self.gust_start[i:i + 1, None])
+        if gs is not None:
+            w += gs.wind(ts, self.sched_start[i:i + 1], self.sched_amp[i:i + 1])
+        if tb is not None:
+            w += self.turb[i]
+        return (w * self.wind_mask)[0, 0]
+
+    def wind_scale(self):
+        """The largest wind speed the configuration produces [m/s] (3σ for turbulence), or None
+        without wind."""
+        g, tb, gs = self.cfg.gust, self.cfg.turbulence, self.cfg.gust_schedule
+        ref = [abs(float(g.amplitude))] if g is not None else []
+        if gs is not None:
+            ref.append(float(gs.amplitude_range[1]))
+        if tb is not None:
+            ref.append(3.0 * float(np.max(np.asarray(tb.sigma) * self.wind_mask)))
+        return max(ref) if ref else None
+
     def n_normals(self) -> int:
         """Standard normals each member draws per step for sensor/actuator noise."""
         return 0 if self.rs is None else self.rs.n_normals()

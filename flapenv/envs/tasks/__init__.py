@@ -12,6 +12,7 @@ import numpy as np
 
 from ... import checks
 from ...models.protocol import Flier
+from .._kernels import announce_compile
 from ...registry import FlierSpec, Randomizable, TaskSpec
 from ...analyses.trim import flier_of, mismatch, trim_for
 from ...trim import TrimCycle
@@ -92,6 +93,18 @@ class FlierTask:
     def view_centre(self, t, x_ref):
         return np.zeros(2)
 
+    #: (kind, label) of the side view's polylines, for the frame's legend.
+    legend: tuple = ()
+
+    def action_labels(self) -> tuple:
+        """What ±1 of each action means physically (the frame's action bars)."""
+        return tuple(f"{n} ±{_short(s)}" for n, s in zip(self.action_names, self.action_scale))
+
+    def top_view(self, t, x, u):
+        """A second view of the flier, ``{"lines": [(points (k, 2) [m], kind)], "metres_across",
+        "title"}``, or None (side view only)."""
+        return None
+
     def check_randomize(self, spec) -> dict:
         """Validated ``{name: range}`` (names and ranges, with the allowed interval)."""
         if spec is None:
@@ -110,6 +123,15 @@ class FlierTask:
                 raise ValueError(f"randomize[{k!r}] must be in [0, {r.max_range:g}] ({r.unit}), got {v!r}")
             out[k] = v
         return out
+
+
+def _short(v: float) -> str:
+    """A number in two significant digits, ``2.2e-4`` rather than ``0.00022``."""
+    t = f"{v:.2g}" if v == 0 or 1e-2 <= abs(v) < 1e4 else f"{v:.1e}"
+    if "e" in t:
+        m, e = t.split("e")
+        t = f"{m}e{int(e)}"
+    return t
 
 
 def resolve_trim(name: str, params, trim) -> TrimCycle:
@@ -132,7 +154,9 @@ def build_task(spec: TaskSpec, **arguments) -> FlierTask:
     """The runtime task of a declaration: its task class with the flier's and the task's
     arguments (``params``, ``trim`` and the declared :class:`~flapenv.registry.Argument` s, already
     split from the episode arguments) and the arguments the declaration fixes."""
-    task = load_class(spec.runtime_class)(**arguments, **spec.fixed)
+    cls = load_class(spec.runtime_class)  # imports the flier's model and its kernels
+    announce_compile(spec.flier)
+    task = cls(**arguments, **spec.fixed)
     task.name = spec.name
     task.alias = spec.alias
     return task

@@ -83,15 +83,42 @@ class BirdTask(FlierTask):
         d["_geo_models"] = {}
         return d
 
+    legend = (("body", "body"), ("body_open", "head and bill"), ("wing", "wing leading edge"),
+              ("feather", "feather tips (trailing edge)"))
+
+    def action_labels(self):
+        s = self.action_scale
+        return (f"A_sx (amplitude) ±{np.degrees(s[0]):.3g}°", f"r_sh_z (shoulder) ±{100 * s[1]:.3g} cm")
+
     def view_centre(self, t, x_ref):
         return np.zeros(2)
 
-    def side_view(self, t, x, u):
+    def _geometry(self, t, u):
         A = round(float(np.degrees(u[0])), 3)
         mdl = self._geo_models.get(A)
         if mdl is None:
             mdl = self._geo_models[A] = get_model(self.flier.params.with_amplitude(A))
-        geo = mdl.geometry(float(t))
+        return mdl.geometry(float(t))
+
+    def top_view(self, t, x, u):
+        """The wing planforms seen from above (forward up): the span folds and the feathers
+        sweep through the wingbeat, the morphing a side view hides."""
+        geo = self._geometry(t, u)
+        rz = float(u[1])
+        le, te = geo.leading_edge, geo.trailing_edge  # wing frame: x span, y up, z back
+
+        def plan(p, side):  # (lateral, forward) of points of one wing, shoulder at -rz ahead
+            return np.stack([side * (0.06 + p[:, 0]), -(p[:, 2] + rz)], -1)
+
+        ang = np.linspace(0, 2 * np.pi, 25)
+        body = np.stack([0.06 * np.sin(ang), 0.22 * np.cos(ang) + 0.02], -1)
+        lines = [(body, "body")]
+        for side in (1.0, -1.0):
+            lines += [(plan(le, side), "wing"), (plan(te, side), "feather")]
+        return {"lines": lines, "metres_across": 1.3, "title": "top view, forward up (planform)"}
+
+    def side_view(self, t, x, u):
+        geo = self._geometry(t, u)
         th = x[3]
         c, s = np.cos(th), np.sin(th)
         rz = float(u[1])

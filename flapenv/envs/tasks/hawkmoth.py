@@ -13,9 +13,9 @@ from ... import registry
 from ...models import hawkmoth as hm
 from ...trim import TrimCycle
 from ..disturbances import GustSchedule
-from . import FlierTask, resolve_trim
+from . import FlierTask, _short, resolve_trim
 
-__all__ = ["HawkmothTask", "HawkmothAltitudeTask", "HawkmothGustsTask", "shifted_cycle", "GUSTS_DEFAULT",
+__all__ = ["HawkmothTask", "HoverFlier", "HawkmothAltitudeTask", "HawkmothGustsTask", "shifted_cycle", "GUSTS_DEFAULT",
            "CLIMB_DEFAULT_M", "CLIMB_MAX_M"]
 
 _SPEC = registry.FLIERS["hawkmoth"]
@@ -29,6 +29,21 @@ CLIMB_DEFAULT_M = _CLIMB.default
 CLIMB_MAX_M = _CLIMB.hi
 #: The gust schedule of ``flapenv/HawkmothGusts-v0`` (its declaration's).
 GUSTS_DEFAULT = GustSchedule(**registry.TASKS["hawkmoth_gusts"].gust_schedule)
+
+
+class HoverFlier(hm.HawkmothFlier):
+    """The hawkmoth flier of an env: its :attr:`u_nominal` is the torque of the cycle the env
+    flies (``trim.inputs`` ``(U1*, U2*)``), not the paper's reference torque ``(U†, 0)``
+    (still ``params.U_dagger``), so that what the flier reports is what it flies at zero action."""
+
+    def __init__(self, params: Optional[hm.HawkmothParams], u_trim):
+        super().__init__(params)
+        self._u_trim = np.array(u_trim, dtype=float)
+
+    @property
+    def u_nominal(self) -> np.ndarray:
+        """(U1*, U2*) [N m]: the torque harmonics of the hover cycle flown."""
+        return self._u_trim.copy()
 
 
 class HawkmothTask(FlierTask):
@@ -52,7 +67,14 @@ class HawkmothTask(FlierTask):
         self.trim = resolve_trim("hawkmoth", self.flier.params, trim)
         Ud = self.flier.params.U_dagger
         self.u_trim = np.array([self.trim.inputs["U1"], self.trim.inputs["U2"]], dtype=float)
+        self.flier = HoverFlier(self.flier.params, self.u_trim)
         self.action_scale = np.array([af * Ud, af * Ud])
+
+    legend = (("body", "body"), ("wing", "wing: span, chord at 72 % span"))
+
+    def action_labels(self):
+        s = self.action_scale
+        return (f"U1 (cos) ±{_short(s[0])} N·m", f"U2 (sin) ±{_short(s[1])} N·m")
 
     def view_centre(self, t, x_ref):
         return np.array([0.0, -x_ref[0]])
