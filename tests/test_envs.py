@@ -434,3 +434,86 @@ def test_hawkmoth_params_are_flown_as_given():
     assert env.task.flier.params == p
     np.testing.assert_array_equal(env.task.u_trim, [env.task.trim.inputs["U1"], env.task.trim.inputs["U2"]])
     assert "U1, U2" in flapenv.manual("hawkmoth").split("## Parameters and the trim solve")[1]
+
+
+def test_hawkmoth_flier_reports_the_torque_it_flies():
+    for env_id in (flapenv.HAWKMOTH_ID, flapenv.HAWKMOTH_ALTITUDE_ID):
+        t = gym.make(env_id).unwrapped.task
+        np.testing.assert_array_equal(t.flier.u_nominal, t.u_trim)
+        np.testing.assert_array_equal(t.flier.u_nominal, [t.trim.inputs["U1"], t.trim.inputs["U2"]])
+        assert abs(t.flier.u_nominal[0] - t.flier.params.U_dagger) > 1e-4  # not the paper's reference U†
+        # the flier's default input is the trim: one wingbeat from the cycle's start returns to it
+        x0 = t.trim.x[0][None]
+        h = t.trim.period / t.trim.n_nodes
+        x1 = t.flier.advance(np.array([t.trim.t[0]]), x0, None, h, t.trim.n_nodes).x
+        np.testing.assert_allclose(x1[0], t.trim.x[-1], rtol=0, atol=1e-6)
+    assert "u_nominal`` reports it" in flapenv.manual("hawkmoth")
+
+
+@pytest.mark.parametrize("make", ["scalar", "vector"])
+@pytest.mark.parametrize("kw, match", [
+    ({"gust_schedule": {"first": 5.0}}, r"4 of its 4 gusts begin after the episode ends at 1\.52"),
+    ({"gust_schedule": {"count": 8}}, r"2 of its 8 gusts begin after the episode ends"),
+    ({"gust_schedule": {"duration": 1e-4, "spacing": 0.3}}, r"duration 0\.0001 s is shorter than one integration "
+                                                            r"step \(0\.000316"),
+    ({"gust": {"duration": 1e-4, "start": 0.0}}, r"gust duration 0\.0001 s is shorter"),
+    ({"gust": {"start": 2.0}}, r"gust start 2 s begins after the episode ends at 1\.52"),
+    ({"gust": {"start_range": (1.6, 2.0)}}, r"start_range \(1\.6, 2\.0\) s begins after"),
+])
+def test_gusts_that_would_never_be_felt_are_refused(make, kw, match):
+    with pytest.raises(ValueError, match=match):
+        if make == "scalar":
+            gym.make(flapenv.HAWKMOTH_ID, **kw)
+        else:
+            gym.make_vec(flapenv.HAWKMOTH_ID, num_envs=2, vectorization_mode="vector_entry_point", **kw)
+
+
+def test_gust_checks_use_the_vector_envs_episode_length():
+    late = {"gust": {"start": 2.0, "duration": 0.1}}
+    gym.make_vec(flapenv.HAWKMOTH_ID, num_envs=1, vectorization_mode="vector_entry_point", max_episode_steps=400,
+                 **late)  # 3.8 s episodes feel it
+    gym.make_vec(flapenv.HAWKMOTH_ID, num_envs=1, vectorization_mode="vector_entry_point", max_episode_steps=None,
+                 **late)  # no limit
+    gym.make(flapenv.HAWKMOTH_GUSTS_ID)  # the shipped schedules fit their episodes
+    gym.make(flapenv.BIRD_GUSTS_ID)
+
+
+def test_width_and_height_as_gymnasiums_mujoco_envs_name_them():
+    env = gym.make(flapenv.HAWKMOTH_ID, render_mode="rgb_array", width=320, height=240)
+    env.reset(seed=0)
+    assert env.render().shape == (240, 320, 3)
+    env = gym.make(flapenv.HAWKMOTH_ID, render_mode="rgb_array", render_width=320, render_height=240)
+    env.reset(seed=0)
+    assert env.render().shape == (240, 320, 3)
+    with pytest.raises(ValueError, match="width=320 and render_width=400 disagree"):
+        gym.make(flapenv.HAWKMOTH_ID, width=320, render_width=400)
+    with pytest.raises(ValueError, match="height"):
+        gym.make(flapenv.HAWKMOTH_ID, height=10)
+    assert "``width``/``height``" in flapenv.manual("bird")
+
+
+def test_out_of_range_actions_are_clipped_and_the_manual_says_so(regulation_id):
+    a, b = gym.make(regulation_id), gym.make(regulation_id)
+    a.reset(seed=1)
+    b.reset(seed=1)
+    oa, ra, *_, ia = a.step(np.array([3.0, -7.0], np.float32))
+    ob, rb, *_ = b.step(np.array([1.0, -1.0], np.float32))
+    np.testing.assert_array_equal(oa, ob)
+    assert ra == rb and ia["constraint_margin"][-2:].tolist() == [-2.0, -6.0]
+    text = flapenv.manual(regulation_id)
+    assert "Actions outside ``[-1, 1]`` are clipped to it" in text
+
+
+def test_compile_notice_only_when_a_kernel_is_not_cached(monkeypatch, capsys):
+    from flapenv.envs import _kernels
+
+    monkeypatch.setattr(_kernels, "_ANNOUNCED", set())
+    _kernels.announce_compile("hawkmoth")  # warm cache (the suite has run the kernels): silent
+    assert capsys.readouterr().err == ""
+    _kernels.announce_compile("hawkmoth")  # once per process and flier
+    monkeypatch.setattr(_kernels, "_ANNOUNCED", set())
+    cache = type(_kernels.post_step._cache._cache_file)
+    monkeypatch.setattr(cache, "_load_index", lambda self: {})  # every index empty: a cold cache
+    _kernels.announce_compile("hawkmoth")
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "compiling the hawkmoth kernels once" in err

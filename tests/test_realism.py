@@ -109,3 +109,48 @@ def test_bad_realism_options():
                      ("on", TypeError)):
         with pytest.raises(err, match="realism"):
             gym.make(flapenv.HAWKMOTH_ID, realism=bad)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_first_observation_of_every_episode_is_measured(env_id):
+    """Reset and autoreset observations go through the sensor model (and fill the delay line),
+    seeded, equal in the scalar and the vector env; the dynamics and rewards are those without
+    sensor noise at the reset."""
+    n = 6 if "Hawk" in env_id else 4
+    noisy = {"obs_noise": _noise(env_id), "obs_delay": 1}
+    plain = gym.make(env_id)
+    env = gym.make(env_id, realism=noisy)
+    o_clean, _ = plain.reset(seed=3)
+    o1, info1 = env.reset(seed=3)
+    o2, _ = gym.make(env_id, realism=noisy).reset(seed=3)
+    np.testing.assert_array_equal(o1, o2)  # seeded
+    assert not np.array_equal(o1[:n], o_clean[:n]) and np.array_equal(o1[n:], o_clean[n:])  # the deviation slots
+    np.testing.assert_array_equal(info1["deviation"], plain.reset(seed=3)[1]["deviation"])  # the truth is unchanged
+    o_next, *_ = env.step(np.zeros(2, np.float32))
+    np.testing.assert_array_equal(o_next, o1)  # obs_delay 1: the first step shows the first measurement
+    # a later reset without a seed, and the vector env's autoresets in both modes
+    env.reset()
+    v = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=3,
+                     realism=noisy)
+    w = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=3,
+                     realism=noisy, autoreset_mode="next_step")
+    s = gym.make(env_id, realism=noisy, max_episode_steps=3)
+    c = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=3)
+    ov, _ = v.reset(seed=8)
+    ow, _ = w.reset(seed=8)
+    os_, _ = s.reset(seed=8)
+    c.reset(seed=8)
+    np.testing.assert_array_equal(ov, ow)
+    np.testing.assert_array_equal(ov[0], os_)
+    for k in range(3):
+        ov, rv, *_ = v.step(np.zeros((2, 2)))
+        ow, rw, *_ = w.step(np.zeros((2, 2)))
+        oc, rc, *_ = c.step(np.zeros((2, 2)))
+        s.step(np.zeros(2))
+        np.testing.assert_array_equal(rv, rc)  # the same flight as without sensor noise
+    ow, *_ = w.step(np.zeros((2, 2)))  # next-step mode: the reset step
+    os_, _ = s.reset()
+    np.testing.assert_array_equal(ov, ow)
+    np.testing.assert_array_equal(ov[0], os_)
+    oc, _ = c.reset(seed=8)
+    assert not np.array_equal(ov[:, :n], c.unwrapped.core.observe()[0][:, :n])
