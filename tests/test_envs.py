@@ -452,8 +452,8 @@ def test_hawkmoth_flier_reports_the_torque_it_flies():
 
 @pytest.mark.parametrize("make", ["scalar", "vector"])
 @pytest.mark.parametrize("kw, match", [
-    ({"gust_schedule": {"first": 5.0}}, r"4 of its 4 gusts begin after the episode ends at 1\.52"),
-    ({"gust_schedule": {"count": 8}}, r"2 of its 8 gusts begin after the episode ends"),
+    ({"gust_schedule": {"first": 5.0}}, r"first = 5 s, after the episode ends at 1\.52091 s \(160 decisions of "
+                                        r"0\.0095057 s\): none of its 4 gusts"),
     ({"gust_schedule": {"duration": 1e-4, "spacing": 0.3}}, r"duration 0\.0001 s is shorter than one integration "
                                                             r"step \(0\.000316"),
     ({"gust": {"duration": 1e-4, "start": 0.0}}, r"gust duration 0\.0001 s is shorter"),
@@ -474,6 +474,9 @@ def test_gust_checks_use_the_vector_envs_episode_length():
                  **late)  # 3.8 s episodes feel it
     gym.make_vec(flapenv.HAWKMOTH_ID, num_envs=1, vectorization_mode="vector_entry_point", max_episode_steps=None,
                  **late)  # no limit
+    gym.make(flapenv.HAWKMOTH_ID, gust_schedule={"count": 8})  # the first five of eight gusts are felt
+    gym.make_vec(flapenv.HAWKMOTH_GUSTS_ID, num_envs=1, vectorization_mode="vector_entry_point",
+                 max_episode_steps=12)  # a short episode still feels its first gust
     gym.make(flapenv.HAWKMOTH_GUSTS_ID)  # the shipped schedules fit their episodes
     gym.make(flapenv.BIRD_GUSTS_ID)
 

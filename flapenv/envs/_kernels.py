@@ -94,7 +94,8 @@ def announce_compile(flier: str) -> None:
     """One line on stderr when the compiled kernels of ``flier`` (and the env's own) are about
     to be compiled rather than loaded from numba's on-disk cache (first process after an
     install or an edit: tens of seconds without a word otherwise). Silent on a cache hit; the
-    check reads the kernels' cache index files only (milliseconds)."""
+    check reads the cache index files of the kernels an env step runs (the model's
+    ``advance_batch``, which compiles its callees with it, and this module's), milliseconds."""
     if flier in _ANNOUNCED:
         return
     _ANNOUNCED.add(flier)
@@ -103,10 +104,13 @@ def announce_compile(flier: str) -> None:
     keys = (f".{flier}", f"_{flier}")
     cold = []
     for name, mod in list(sys.modules.items()):
-        if mod is None or not name.startswith("flapenv.") or not (name == __name__ or any(k in name for k in keys)):
+        # the flier's model modules (not the studies: their kernels are not the env's) and ours
+        if mod is None or not (name == __name__ or (name.startswith("flapenv.models.") and any(k in name for k in keys))):
             continue
         for attr, fn in list(vars(mod).items()):
             if not isinstance(fn, CPUDispatcher) or getattr(fn, "__module__", None) != name or fn.signatures:
+                continue
+            if name != __name__ and attr != "advance_batch":  # the model's step kernel (its callees compile with it)
                 continue
             index = getattr(getattr(fn, "_cache", None), "_cache_file", None)
             try:

@@ -3,7 +3,6 @@ disturbance arguments, seeds and actions (the checks that run before anything is
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -104,8 +103,9 @@ def make_config(task, *, decisions_per_wingbeat, perturbation, perturbation_dire
 def check_gusts(cfg: EnvConfig, core, max_episode_steps: Optional[int]):
     """Refuse gusts the flier would never feel (ValueError naming the numbers): a gust shorter
     than one RK4 step ``core.h`` (the wind is sampled at the steps' midpoints, so it may fall
-    between two samples), or one that begins only after the episode of ``max_episode_steps``
-    decisions (of ``core.dt`` each) has ended (None: no episode limit, only the first check)."""
+    between two samples), a single gust that begins only after the episode of
+    ``max_episode_steps`` decisions (of ``core.dt`` each) has ended, or a schedule whose first
+    window opens after it (None: no episode limit, only the first check)."""
     h = core.h
     T = None if max_episode_steps is None else max_episode_steps * core.dt
     g, gs = cfg.gust, cfg.gust_schedule
@@ -121,13 +121,9 @@ def check_gusts(cfg: EnvConfig, core, max_episode_steps: Optional[int]):
         if first >= T:
             what = f"start {g.start:g} s" if g.start is not None else f"start_range {tuple(g.start_range)} s"
             raise ValueError(f"gust {what} begins after {when}: it would never be felt")
-    if gs is not None:
-        last = gs.first + (gs.count - 1) * gs.spacing  # the last gust's window opens here
-        if last >= T:
-            late = int(gs.count - max(0, math.ceil((T - gs.first) / gs.spacing)))
-            raise ValueError(f"gust_schedule: {late} of its {gs.count} gusts begin after {when} (windows from first "
-                             f"{gs.first:g} s every spacing {gs.spacing:g} s; the last opens at {last:.6g} s): they "
-                             f"would never be felt; lower count, spacing or first")
+    if gs is not None and gs.first >= T:  # a schedule partly past the end still has gusts to feel
+        raise ValueError(f"gust_schedule: its first gust window opens at first = {gs.first:g} s, after {when}: none "
+                         f"of its {gs.count} gusts would be felt; lower first")
 
 
 def check_seed(seed):

@@ -191,7 +191,9 @@ def manual(name: str) -> str:
              "``\"stable\"``, an array)",
              f"``gust=None`` (``True``, a dict or a :class:`~flapenv.envs.disturbances.DiscreteGust`; {f.gust_doc})",
              f"``gust_schedule={'None' if spec.gust_schedule is None else dict(spec.gust_schedule)}`` (several gusts "
-             "per episode: a dict or a :class:`~flapenv.envs.disturbances.GustSchedule`; None: off)",
+             "per episode: a dict or a :class:`~flapenv.envs.disturbances.GustSchedule`; None: off; a gust, single or "
+             f"scheduled, shorter than one integration step ({v['period'] / v['grid'] * 1e3:.3g} ms) or beginning "
+             f"only after the episode ({v['episode']:.3g} s) is refused: it would never be felt)",
              f"``turbulence=None`` ({f.turbulence_doc})",
              "``randomize={}`` (" + f.randomize_doc + ": " + ", ".join(
                  f"``{k}`` in [0, {_g(r.max_range)}]" for k, r in f.randomizable.items()) + ")"]

@@ -1,7 +1,8 @@
 """Adapter so stable-baselines3 can train on the native (batched) vector environments.
 
 SB3 does not accept Gymnasium ``VectorEnv`` objects; :class:`SB3VecEnv` wraps one (with
-``SAME_STEP`` autoreset, as the flapenv vector envs declare) into SB3's ``VecEnv`` API:
+``SAME_STEP`` autoreset: the flapenv vector envs' default, ``autoreset_mode="same_step"``) into
+SB3's ``VecEnv`` API:
 ``dones = terminated | truncated``, ``infos[i]["terminal_observation"]`` and
 ``infos[i]["TimeLimit.truncated"]`` as SB3 expects, and the finished episode's
 ``infos[i]["is_success"]`` (SB3 logs it as ``rollout/success_rate``; ``VecMonitor(...,
@@ -24,7 +25,8 @@ class SB3VecEnv(VecEnv):
     def __init__(self, venv, seed=None):
         mode = venv.metadata.get("autoreset_mode")
         if mode != AutoresetMode.SAME_STEP:
-            raise ValueError(f"SB3VecEnv needs a vector env with SAME_STEP autoreset, got {mode}")
+            raise ValueError(f"SB3VecEnv needs a vector env with SAME_STEP autoreset, got {mode}: make it with "
+                             "autoreset_mode=\"same_step\" (the flapenv vector envs' default)")
         self.venv = venv
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self._seed = seed

@@ -47,6 +47,8 @@ class FlierEnv(gym.Env):
     decision interval (for smooth video, e.g. with Gymnasium's ``RecordVideo``); ``"human"``
     shows those frames in a window. ``metadata["render_fps"]`` is simulated time slowed down by
     ``render_slow_motion``: frames per decision / (decision interval × slow-motion factor).
+    Frame size: ``render_width``/``render_height`` or, as Gymnasium's MuJoCo envs name them,
+    ``width``/``height`` (600 × 400 pixels by default).
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "rgb_array_list"], "render_fps": 30}
