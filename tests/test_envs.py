@@ -507,16 +507,26 @@ def test_out_of_range_actions_are_clipped_and_the_manual_says_so(regulation_id):
     assert "Actions outside ``[-1, 1]`` are clipped to it" in text
 
 
-def test_compile_notice_only_when_a_kernel_is_not_cached(monkeypatch, capsys):
-    from flapenv.envs import _kernels
+def test_compile_notice_only_when_a_kernel_is_not_cached(tmp_path):
+    import subprocess
+    import sys
 
-    monkeypatch.setattr(_kernels, "_ANNOUNCED", set())
-    _kernels.announce_compile("hawkmoth")  # warm cache (the suite has run the kernels): silent
-    assert capsys.readouterr().err == ""
-    _kernels.announce_compile("hawkmoth")  # once per process and flier
-    monkeypatch.setattr(_kernels, "_ANNOUNCED", set())
-    cache = type(_kernels.post_step._cache._cache_file)
-    monkeypatch.setattr(cache, "_load_index", lambda self: {})  # every index empty: a cold cache
-    _kernels.announce_compile("hawkmoth")
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "compiling the hawkmoth kernels once" in err
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ, PYTHONPATH=root)
+    e = gym.make(flapenv.HAWKMOTH_ID)  # compiled and cached by this process if it was not
+    e.reset(seed=0)
+    e.step(np.zeros(2, np.float32))
+    warm = ("import warnings; warnings.simplefilter('ignore')\n"
+            "import numpy as np, gymnasium as gym, flapenv\n"
+            "e = gym.make(flapenv.HAWKMOTH_ID); e.reset(seed=0); e.step(np.zeros(2, np.float32))\n")
+    out = subprocess.run([sys.executable, "-c", warm], capture_output=True, text=True, env=env, cwd=root)
+    assert out.returncode == 0 and "compiling" not in out.stderr, out.stderr
+    # an empty cache: the line, once (the check only reads index files: nothing is compiled here)
+    cold = ("import warnings; warnings.simplefilter('ignore')\n"
+            "import flapenv.models.hawkmoth, flapenv.models._hawkmoth_numba\n"
+            "from flapenv.envs import _kernels\n"
+            "_kernels.announce_compile('hawkmoth'); _kernels.announce_compile('hawkmoth')\n")
+    out = subprocess.run([sys.executable, "-c", cold], capture_output=True, text=True, cwd=root,
+                         env=dict(env, NUMBA_CACHE_DIR=str(tmp_path)))
+    assert out.returncode == 0, out.stderr
+    assert out.stderr.count("compiling the hawkmoth kernels once") == 1 and out.stderr.count("\n") == 1, out.stderr
