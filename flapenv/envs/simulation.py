@@ -222,7 +222,31 @@ class FlierCore:
         self.input_margin[idx] = 1.0
         self.applied[idx] = 0.0
         if self.rs is not None:
-            self.rs.reset(idx, self.observe(idx)[0])
+            self.rs.reset(idx, self._first_measurement(idx, U))
+
+    def _first_measurement(self, idx, U):
+        """The observation members ``idx`` measure at their reset (what the delay line starts
+        with): through the sensor model when ``obs_noise`` is on. Its normals come from a
+        generator seeded by the member's reset draws ``U`` (one row per member), so the episode
+        start is as random and as reproducible as the reset itself, equal in the scalar and the
+        vector env, and the member's own stream (dynamics, later noise) is that of the same seed
+        without sensor noise at the reset."""
+        obs, dev = self.observe(idx)
+        sd = self.realism.obs_noise
+        if sd is None:
+            return obs
+        n = self.task.n_state
+        z = np.stack([np.random.default_rng(np.ascontiguousarray(u).view(np.uint64)).standard_normal(n) for u in U])
+        meas = dev + sd * z
+        obs[:, :n] = np.clip(meas / self.scale, -self.obs_bound, self.obs_bound)
+        return obs
+
+    def measured(self, idx=slice(None)):
+        """The observations members ``idx`` hand out now: the sensor model's last output with
+        sensor realism on (noisy, delayed), else the exact :meth:`observe`."""
+        if self.rs is not None and self.rs.r.sensors:
+            return self.rs.obs_buf[idx, 0].copy()
+        return self.observe(idx)[0]
 
     # -- step -----------------------------------------------------------------------------------
     def _wind(self):
@@ -239,6 +263,30 @@ class FlierCore:
         if tb is not None:
             w += self.turb[:, None, :]
         return w * self.wind_mask
+
+    def wind_at(self, t_episode: float, i: int = 0) -> np.ndarray:
+        """The wind (forward, down) [m/s] member ``i`` feels at episode time ``t_episode``."""
+        g, tb, gs = self.cfg.gust, self.cfg.turbulence, self.cfg.gust_schedule
+        ts = np.array([[float(t_episode)]])
+        w = np.zeros((1, 1, 2))
+        if g is not None:
+            w += g.wind(ts, self.gust_start[i:i + 1, None])
+        if gs is not None:
+            w += gs.wind(ts, self.sched_start[i:i + 1], self.sched_amp[i:i + 1])
+        if tb is not None:
+            w += self.turb[i]
+        return (w * self.wind_mask)[0, 0]
+
+    def wind_scale(self):
+        """The largest wind speed the configuration produces [m/s] (3σ for turbulence), or None
+        without wind."""
+        g, tb, gs = self.cfg.gust, self.cfg.turbulence, self.cfg.gust_schedule
+        ref = [abs(float(g.amplitude))] if g is not None else []
+        if gs is not None:
+            ref.append(float(gs.amplitude_range[1]))
+        if tb is not None:
+            ref.append(3.0 * float(np.max(np.asarray(tb.sigma) * self.wind_mask)))
+        return max(ref) if ref else None
 
     def n_normals(self) -> int:
         """Standard normals each member draws per step for sensor/actuator noise."""
