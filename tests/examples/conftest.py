@@ -1,0 +1,5 @@
+"""The examples train with torch (the ``[train]`` extra)."""
+
+import pytest
+
+pytest.importorskip("torch", reason="the examples need the [train] extra")
