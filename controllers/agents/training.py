@@ -106,7 +106,7 @@ import time
 from pathlib import Path
 
 import flapenv.registry as registry
-from flapenv.jsonio import dumps as _dumps
+from flapenv.jsonio import dumps as _dumps, write_atomic
 
 from controllers import cli
 from controllers.benchmark.episodes import evaluate_controller
@@ -117,7 +117,7 @@ from .policy import SB3Policy
 from .storage import (RUN_FILES, RUN_NAME_RE, RUNS, RunError, RunLocked, acquire_lock, detect_algo,  # noqa: F401
                       existing_run_files, latest_pointer, load_pair, newest_checkpoint, pair_files, point_latest,
                       policy_digest, read_pointer, resolve_model_path, run_dir_of, run_metadata, save_pair, saved_steps,
-                      sha256, vecnormalize_path, write_atomic, write_files)
+                      sha256, vecnormalize_path, write_files)
 
 __all__ = ["main", "parse_args", "dumps", "Signals", "EXIT_LOCKED"]
 
