@@ -79,6 +79,8 @@ def test_headless_rgb_array_rendering_is_silent():
             "e = gym.make(flapenv.HAWKMOTH_ID, render_mode='rgb_array'); e.reset(seed=0)\n"
             "assert e.render().shape == (400, 600, 3)\n")
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "XDG_RUNTIME_DIR", "SDL_VIDEODRIVER")}
+    # the first process on a cold kernel cache says once that it compiles: the second must be silent
+    subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
     assert out.returncode == 0, out.stderr
     assert out.stdout == "" and out.stderr == "", (out.stdout, out.stderr)
