@@ -28,6 +28,7 @@ written).
 from __future__ import annotations
 
 import importlib.util
+import math
 import sys
 from pathlib import Path
 
@@ -91,11 +92,21 @@ def side_by_side(left, right):
 
 def steps_per_decision(env) -> int:
     """The RK4 steps of one decision of the task ``env`` (``--frames-per-decision`` divides it)."""
-    e = gym.make(registry.task(env).id)
-    try:
-        return int(e.unwrapped.core.m)
-    finally:
-        e.close()
+    model = _control_model(registry.task(env).id)
+    return model.trim.n_nodes // model.decisions_per_wingbeat
+
+
+#: browsers play GIF frames shorter than this at 100 ms (and GIF durations are whole centiseconds)
+GIF_MIN_FRAME_MS = 20.0
+
+
+def gif_timing(fps: float) -> tuple:
+    """``(k, duration_ms)``: keep every ``k``-th frame and show each for ``duration_ms`` (a whole
+    number of centiseconds, at least :data:`GIF_MIN_FRAME_MS`), the nearest a GIF can come to
+    the rendered speed. ``k * 1000 / fps / duration_ms`` is the speed actually played."""
+    ms = 1000.0 / fps
+    k = max(1, math.ceil(GIF_MIN_FRAME_MS / ms - 1e-9))
+    return k, max(GIF_MIN_FRAME_MS, 10.0 * round(k * ms / 10.0))
 
 
 def _control_model(env_id):
@@ -110,7 +121,9 @@ def make_video(env, policy, label, out, *, first_seed=0, episodes=1, decisions=4
                perturbation=1.0, progress=True):
     """Render ``episodes`` seeded episodes (seeds ``first_seed``, ``first_seed + 1``, ...) of the
     open loop (left) and ``policy`` (right) on the task ``env`` and write them to ``out``.
-    Returns ``{"out", "frames", "fps", "env", "controller", "seeds"}``."""
+    GIF frames last at least :data:`GIF_MIN_FRAME_MS` (frames are dropped to keep the speed:
+    :func:`gif_timing`). Returns ``{"out", "frames", "fps" (as written), "env", "controller",
+    "seeds", "playback_speed"}`` (played / rendered speed)."""
     spec = registry.task(env)
     if frames_per_decision is None:
         frames_per_decision = FRAMES_PER_DECISION.get(spec.flier, 1)
@@ -128,12 +141,17 @@ def make_video(env, policy, label, out, *, first_seed=0, episodes=1, decisions=4
 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    speed = 1.0  # played / rendered speed
     if out.suffix.lower() == ".mp4":
         imageio.mimsave(out, frames, fps=fps)
     else:
-        imageio.mimsave(out, frames, duration=1000.0 / fps, loop=0)
+        k, ms = gif_timing(fps)
+        frames = frames[::k]
+        speed = k * 1000.0 / fps / ms
+        fps = 1000.0 / ms
+        imageio.mimsave(out, frames, duration=ms, loop=0)
     return {"out": str(out), "frames": len(frames), "fps": float(fps), "env": spec.id, "controller": label,
-            "seeds": seeds}
+            "seeds": seeds, "playback_speed": speed}
 
 
 def build_parser():
@@ -223,7 +241,8 @@ def main(argv=None):
                  f"nothing written")
     except ValueError as exc:  # e.g. frames per decision that do not divide its RK4 steps
         ap.error(str(exc))
-    print(f"wrote {info['out']}: {info['frames']} frames at {info['fps']:.1f} fps")
+    print(f"wrote {info['out']}: {info['frames']} frames at {info['fps']:.1f} fps "
+          f"({info['playback_speed']:.2f} × the rendered speed; slow motion in the frame titles)")
     if args.json is not None:
         cli.write_json(args.json, info)
     return cli.EXIT_OK
