@@ -1,6 +1,6 @@
-"""Standing guard: random and hostile command lines of the evaluator, the video tool and the
-flapenv commands (reproduce, cycles, trimming) end in exit 0 or a usage error (exit 2 with
-``error:``), never a traceback.
+"""Standing guard: random and hostile command lines of every tool — train.py, the evaluator, the
+sweep, the video tool and the flapenv commands (reproduce, cycles, trimming) — end in exit 0 or
+a usage error (exit 2 with ``error:``), never a traceback.
 
 Each example is a random list of the tool's options and hostile values (unknown flags, bad
 numbers, NaN, negative, huge, empty, unicode, unwritable paths) followed by one element that is
@@ -12,6 +12,8 @@ import importlib
 import re
 
 import pytest
+
+from controllers import cli
 
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
@@ -53,9 +55,10 @@ def _argv(data, flags, values, poisons):
     return data.draw(st.lists(token, max_size=8)) + list(data.draw(st.sampled_from(poisons)))
 
 
-def _check(main, argv, capsys):
+def _check(main, argv, capsys, prog=None):
     try:
-        rc = main(argv)
+        # train.py and the sweep run their main through cli.run, as their __main__ does
+        rc = main(argv) if prog is None else cli.run(main, argv, prog=prog)
     except SystemExit as exc:
         rc = exc.code
     captured = capsys.readouterr()
@@ -90,9 +93,27 @@ def _reproduce_poisons(tmp, paths):
             ["--json", paths[9]], ["--no-such-option"], ["--help"], ["no_such_paper"], ["--json", ""]]
 
 
+def _train_poisons(tmp, paths):
+    # each is refused before a model or an env is built (settings, outputs and resumes first)
+    return [["--timesteps", "0"], ["--seeds", "nan"], ["--env", "moth"], ["--json", paths[1]], ["--json", str(tmp)],
+            ["--tensorboard", paths[0]], ["--set", "net_arch=0"], ["--set", "net_arch=-3"],
+            ["--set", "learning_rate=1e6"], ["--set", "log_std_init=1000"], ["--set", "no_such_setting=1"],
+            ["--set", 'env_kwargs={"climb_m": 0.01}'], ["--resume", paths[13]], ["--resume", paths[14]],
+            ["--episodes", "0"], ["--no-such-option"], ["--help"]]
+
+
+def _sweep_poisons(tmp, paths):
+    return [["--method", "no_such_method"], ["--seeds", "0-999999999"], ["--env", "moth"], ["--json", paths[1]],
+            ["--episodes", "0"], ["--set", "n_steps=3"], ["--config", paths[13]], ["--config", paths[10]],
+            ["--aggregate", paths[14]], ["--resume", paths[14]], ["--search", "--method", "ppo", "sac"],
+            ["--cpus-per-trial", "-1"], ["--no-such-option"], ["--help"]]
+
+
 #: an unknown cycle name is refused before any cycle is loaded or solved (never a --regenerate)
 CYCLE_POISONS = [["no_such_cycle"], ["--no-such-option"], ["--help"], ["--regenerate", "moth"], ["日本語"], [""]]
-TOOLS = {"evaluate": ("controllers.benchmark.evaluate", _evaluate_poisons),
+TOOLS = {"train": ("controllers.agents.training", _train_poisons),
+         "sweep": ("controllers.benchmark.sweep", _sweep_poisons),
+         "evaluate": ("controllers.benchmark.evaluate", _evaluate_poisons),
          "video": ("controllers.benchmark.video", _video_poisons),
          "reproduce": ("flapenv.reproduce.__main__", _reproduce_poisons),
          "cycles": ("flapenv.cycles", lambda tmp, paths: CYCLE_POISONS),
@@ -105,7 +126,7 @@ def test_every_hostile_element_alone(tool, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     main = importlib.import_module(module).main
     for argv in poisons(tmp_path, _paths(tmp_path)):
-        _check(main, argv, capsys)
+        _check(main, argv, capsys, prog=tool if tool in ("train", "sweep") else None)
 
 
 @GUARD
@@ -151,3 +172,15 @@ def test_cycle_command_lines_guard(module, data, capsys):
     main = importlib.import_module(module).main
     flags = ["--regenerate", "hawkmoth", "bird", "bird_climb", "bird_descend", "-h"]
     _check(main, _argv(data, flags, NUMBERS + WORDS, CYCLE_POISONS), capsys)
+
+
+@GUARD
+@pytest.mark.parametrize("tool", ["train", "sweep"])
+@given(data=st.data())
+def test_train_and_sweep_command_line_guard(tool, data, tmp_path_factory, capsys, monkeypatch):
+    module, poisons = TOOLS[tool]
+    main = importlib.import_module(module).main
+    tmp = tmp_path_factory.mktemp(tool)
+    monkeypatch.chdir(tmp)
+    paths = _paths(tmp)
+    _check(main, _argv(data, _flags(module), NUMBERS + WORDS + paths, poisons(tmp, paths)), capsys, prog=tool)
