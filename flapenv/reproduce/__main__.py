@@ -1,4 +1,4 @@
-"""``python -m flapenv.reproduce {hawkmoth,bird,all} [--json PATH] [--figures DIR]``."""
+"""``python -m flapenv.reproduce {hawkmoth,bird,all,averaging-vs-floquet} [--json PATH] [--figures DIR]``."""
 
 from __future__ import annotations
 
@@ -13,11 +13,14 @@ from flapenv.jsonio import write_json
 from .common import format_table
 
 MODELS = {"hawkmoth": "flapenv.reproduce.hawkmoth", "bird": "flapenv.reproduce.bird"}
+#: studies beyond the papers (not part of ``all``)
+STUDIES = {"averaging-vs-floquet": "flapenv.reproduce.averaging"}
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m flapenv.reproduce", description=__doc__)
-    ap.add_argument("model", choices=[*MODELS, "all"], help="which paper to reproduce")
+    ap.add_argument("model", choices=[*MODELS, *STUDIES, "all"],
+                    help="which paper to reproduce (all: both), or a study")
     ap.add_argument("--json", type=Path, metavar="PATH", help="write the numbers as JSON")
     ap.add_argument("--figures", type=Path, metavar="DIR", help="write the paper's figures as PNGs")
     ap.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -26,7 +29,7 @@ def main(argv=None):
     out = {}
     failed = False
     for name in names:
-        mod = importlib.import_module(MODELS[name])
+        mod = importlib.import_module({**MODELS, **STUDIES}[name])
         t0 = time.perf_counter()
         rows, data = mod.run(figures_dir=args.figures, progress=not args.no_progress)
         data["seconds_total"] = time.perf_counter() - t0

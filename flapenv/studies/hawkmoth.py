@@ -786,7 +786,7 @@ def _torques(U1, U2):
 
 
 def hover_orbit(p=None, U2=None, n_steps: int = 480, x_guess=None, U1_guess=None,
-                n_segments: int = 1, tol: float = 1e-10, max_iter: int = 30):
+                n_segments: int = 1, tol: float = 1e-10, max_iter: int = 30, mods=None):
     """Hover periodic orbit of the full time-periodic model, U1 free, U2 fixed (the gauge).
 
     Single (or multiple) shooting with RK4 (``n_steps`` per period), Levenberg–Marquardt,
@@ -803,6 +803,9 @@ def hover_orbit(p=None, U2=None, n_steps: int = 480, x_guess=None, U1_guess=None
         RK4 steps per period.
     x_guess, U1_guess : optional
         Initial guess (default: harmonic balance of the flap equation, :func:`_flap_guess`).
+    mods : Mods or None
+        Body mass / pitch-inertia scales (:class:`~flapenv.models.protocol.Mods`) of a
+        randomised animal, as the environments apply them.
 
     Returns
     -------
@@ -819,7 +822,7 @@ def hover_orbit(p=None, U2=None, n_steps: int = 480, x_guess=None, U1_guess=None
 
     # the shooting's parameter is the input array u = (U1 per member, U2), built once per theta
     res = shoot(
-        FlierField(HawkmothFlier(p)).f, p.period, x_guess, n_segments=n_segments, n_steps=n_steps, jac="fd",
+        FlierField(HawkmothFlier(p), mods=mods).f, p.period, x_guess, n_segments=n_segments, n_steps=n_steps, jac="fd",
         theta0=[U1_guess], make_p=lambda th: _torques(th[..., 0], U2), conditions=[FixedCondition(0, 0.0)],
         scale=SCALE, theta_scale=[Ud], batched_theta=True, tol=tol, max_iter=max_iter,
     )
