@@ -301,7 +301,14 @@ _HAWKMOTH = FlierSpec(
     wind_components=(1,),  # forward motion is restrained: vertical gusts only
     decisions_per_wingbeat=4,
     arguments=(Argument("action_fraction", 0.05, "torque authority as a fraction of U†", lo=0.0, hi=1.0,
-                        lo_open=True),),
+                        lo_open=True),
+               # the averaging-vs-Floquet axis (docs/reproduction.md): the paper's 26.3 Hz times this
+               # factor, the smoothing constant n held at its 1x value, the hover cycle re-solved and
+               # cached for the factor; 0.35-30x: where the hover cycle is solved from the default guess
+               # (near 0.3x the orbit family folds, docs/reproduction.md)
+               Argument("frequency_factor", 1.0, "flapping frequency as a multiple of the paper's 26.3 Hz "
+                        "(n held; the hover cycle solved and cached for it, as for ``params``)", lo=0.35,
+                        hi=30.0)),
     trim_adjusts="the hover solve sets the torque harmonics ``(U1, U2)`` (inputs, not parameters; "
                  "U2 = 0 by the pure-cosine gauge): every ``params`` field is flown as given. "
                  "``env.unwrapped.task.u_trim`` (= ``trim.inputs``) is what is flown at zero action; "

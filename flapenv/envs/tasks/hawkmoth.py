@@ -22,6 +22,7 @@ _SPEC = registry.FLIERS["hawkmoth"]
 _ALTITUDE = registry.TASKS["hawkmoth_altitude"]
 _CLIMB = {a.name: a for a in _ALTITUDE.arguments}["climb_m"]
 _ACTION_FRACTION = {a.name: a for a in _SPEC.arguments}["action_fraction"]
+_FREQUENCY = {a.name: a for a in _SPEC.arguments}["frequency_factor"]
 
 #: Default and largest altitude change of ``flapenv/HawkmothAltitude-v0`` [m] (declared in
 #: :data:`flapenv.registry.TASKS`, where the reasons are written).
@@ -44,10 +45,17 @@ class HawkmothTask(FlierTask):
     name = "HawkmothHover"
 
     def __init__(self, params: Optional[hm.HawkmothParams] = None, trim: Optional[TrimCycle] = None,
-                 action_fraction: float = _ACTION_FRACTION.default):
+                 action_fraction: float = _ACTION_FRACTION.default,
+                 frequency_factor: float = _FREQUENCY.default):
         if params is not None and not isinstance(params, hm.HawkmothParams):
             raise TypeError(f"params must be a HawkmothParams or None, got {type(params).__name__}")
         af = _ACTION_FRACTION.check(action_fraction)
+        ff = _FREQUENCY.check(frequency_factor)
+        self.frequency_factor = ff
+        if ff != 1.0:  # the study module (scipy's solvers) is loaded only for another frequency
+            from ...studies.hawkmoth import high_frequency_params
+
+            params = high_frequency_params(params, ff)
         self.flier = hm.HawkmothFlier(params)
         self.trim = resolve_trim("hawkmoth", self.flier.params, trim)
         Ud = self.flier.params.U_dagger
@@ -97,9 +105,10 @@ class HawkmothAltitudeTask(HawkmothTask):
     name = "HawkmothAltitude"
 
     def __init__(self, params: Optional[hm.HawkmothParams] = None, trim: Optional[TrimCycle] = None,
-                 action_fraction: float = _ACTION_FRACTION.default, climb_m: float = CLIMB_DEFAULT_M):
+                 action_fraction: float = _ACTION_FRACTION.default, climb_m: float = CLIMB_DEFAULT_M,
+                 frequency_factor: float = _FREQUENCY.default):
         c = _CLIMB.check(climb_m)
-        super().__init__(params, trim, action_fraction)
+        super().__init__(params, trim, action_fraction, frequency_factor)
         self.climb_m = c
         self.start_trim = self.trim
         self.trim = shifted_cycle(self.trim, -c)
