@@ -110,6 +110,8 @@ class FlierEnv(gym.Env):
         info["reward_tracking"] = 0.0 if term0 else math.exp(-0.5 * float(c.cost[0]))
         info["reward_effort"] = 0.0 if term0 else -c.effort_w * float(c.effort[0])
         info["is_success"] = (not term0) and float(c.cost[0]) <= SUCCESS_RADIUS ** 2
+        if c.own_cycle is not None:
+            info["is_success_own_cycle"] = (not term0) and float(c.own_cycle.cost[0]) <= SUCCESS_RADIUS ** 2
         margin = np.concatenate([c.state_margin[0], c.input_margin[0]])
         info["constraint_margin"] = margin
         info["constraint_violation"] = bool(np.any(margin < 0))

@@ -15,6 +15,7 @@ from scipy.special import ndtri
 from .. import checks
 from . import _kernels
 from .config import RESET_OPTIONS, EnvConfig, ResetOptions, parse_perturbation, parse_size
+from .own_cycle import OwnCycleTracker
 from .realism import RealismState
 from .tasks import FlierTask
 
@@ -107,6 +108,8 @@ class FlierCore:
         self.input_margin = np.ones((N, n_a))  # 1 − |a_cmd,j| of the last step
         self.applied = np.zeros((N, n_a))  # action the actuators applied in the last step
         self._default_options = self.parse_options(None)
+        # success against each randomised member's own cycle (info["is_success_own_cycle"])
+        self.own_cycle = OwnCycleTracker.for_task(task, N, self.x_ref, self.x_start)
         _kernels.warm_up()
 
     # -- phase and reference --------------------------------------------------------------------
@@ -221,6 +224,8 @@ class FlierCore:
         self.state_margin[idx] = 1.0
         self.input_margin[idx] = 1.0
         self.applied[idx] = 0.0
+        if self.own_cycle is not None:
+            self.own_cycle.reset(idx, self.mass_scale, self.inertia_scale, self.u_offset)
         if self.rs is not None:
             self.rs.reset(idx, self.observe(idx)[0])
 
@@ -264,6 +269,8 @@ class FlierCore:
                            self.env_bound, self.weights, a, self.effort_w, self._x_out, self._obs, self._dev,
                            self._rew, self._term, self.cost, self.effort)
         self.x, self._x_out = self._x_out, self.x
+        if self.own_cycle is not None:
+            self.own_cycle.update(self.x, self.k, self.cost)
         self.t_episode += self.dt
         self.a_prev = a
         self.state_margin = 1.0 - np.abs(self._dev) / self.env_bound
@@ -311,4 +318,6 @@ class FlierCore:
             out["reward_tracking"] = np.where(self._term, 0.0, np.exp(-0.5 * self.cost))
             out["reward_effort"] = np.where(self._term, 0.0, -self.effort_w * self.effort)
             out["is_success"] = ~self._term & (self.cost <= SUCCESS_RADIUS ** 2)
+            if self.own_cycle is not None:
+                out["is_success_own_cycle"] = ~self._term & (self.own_cycle.cost <= SUCCESS_RADIUS ** 2)
         return out
