@@ -90,6 +90,7 @@ def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=No
     worst = np.full(n_episodes, np.inf)
     traj = []
     final_dev = np.zeros((n_episodes, model.n_state))
+    own = None  # success against each member's own cycle at its last step (envs that report it)
     for k in range(steps):
         act, _ = policy.predict(obs, deterministic=True)
         act = np.asarray(act, dtype=np.float64).reshape(n_episodes, -1)
@@ -110,6 +111,11 @@ def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=No
         if record:
             traj.append(np.where(alive[:record, None], dev[:record], np.nan))
         final_dev = np.where(alive[:, None], dev, final_dev)
+        if "is_success_own_cycle" in info:
+            so = info["is_success_own_cycle"]
+            if "final_info" in info:
+                so = np.where(info["_final_info"], info["final_info"]["is_success_own_cycle"], so)
+            own = np.where(alive, so, False if own is None else own)
         alive &= ~term
     venv.close()
     dist = np.sqrt(np.sum(weights * (final_dev / scale) ** 2, axis=-1))
@@ -132,6 +138,10 @@ def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=No
         "episodes": int(n_episodes),
         "episode_s": float(steps * dt),
     }
+    if own is not None:  # the env's success radius, at the episode's last step
+        own = alive & own
+        out["success_rate_own_cycle"] = float(np.mean(own))
+        out["success_rate_own_cycle_ci95"] = wilson_interval(int(np.sum(own)), n_episodes)
     if record:
         out["trajectories"] = np.array(traj)  # (steps, record, n)
         out["dt"] = dt
@@ -143,6 +153,8 @@ POOLED = {"success_rate": "success_rate_ci95", "mean_time_in_envelope_s": "mean_
           "mean_cost": "mean_cost_ci95", "mean_effort": "mean_effort_ci95", "terminated_rate": "terminated_rate_ci95"}
 
 
+#: success against each randomised animal's own trim cycle (``info["is_success_own_cycle"]``)
+OWN_KEYS = ("success_rate_own_cycle", "success_rate_own_cycle_ci95")
 #: constraint metrics kept per scenario (the JSON and the summary table)
 CONSTRAINT_KEYS = ("violation_rate", "mean_worst_margin", "min_worst_margin")
 

@@ -58,8 +58,9 @@ from ..designs.averaged import averaged_design
 from ..designs.linear import closed_loop_monodromy, floquet_lqr, task_weights
 from ..agents.policy import SB3Policy
 from ..agents.storage import latest_pointer
-from .episodes import CONSTRAINT_KEYS, POOLED, evaluate_controller, pool_runs, t_interval, wilson_interval
+from .episodes import CONSTRAINT_KEYS, OWN_KEYS, POOLED, evaluate_controller, pool_runs, t_interval, wilson_interval
 from .gain_sweep import averaged_gain_sweep
+from . import frequency as _frequency
 
 __all__ = ["evaluate_controller", "wilson_interval", "t_interval", "pool_runs", "load_agent", "default_agents",
            "classical_designs", "summary_table", "SCENARIOS", "SCENARIO_KWARGS", "CONTROLLERS", "build_parser", "main"]
@@ -97,6 +98,12 @@ SCENARIO_KWARGS = {
 #: (:attr:`flapenv.registry.TaskSpec.scenarios`: the gust-schedule tasks have their gusts already)
 SCENARIOS = {sc: {a: kw[s.flier] for a, s in TASKS.items() if sc in s.scenarios}
              for sc, kw in SCENARIO_KWARGS.items()}
+#: across flapping frequency (the tasks whose flier has ``frequency_factor``): each classical
+#: controller re-designed for, and every controller run at, the factors of
+#: :data:`controllers.benchmark.frequency.FACTORS` (not run by default: ``--scenarios frequency``)
+SCENARIOS["frequency"] = {a: {} for a, s in TASKS.items() if _frequency.applies(s)}
+#: the scenarios run (and summarised) by default
+DEFAULT_SCENARIOS = tuple(sc for sc in SCENARIOS if sc != "frequency")
 
 
 
@@ -126,7 +133,7 @@ def summary_table(data, scenarios=None):
     """The compact Markdown table of a saved evaluation (``--json`` output): per env and
     controller, success, mean cost and violation rate in each scenario (README's table)."""
     res = data["results"]
-    scen = list(scenarios or SCENARIOS)
+    scen = list(scenarios or DEFAULT_SCENARIOS)
     head = " / ".join(sc.replace("_perturbation", "") for sc in scen)
     names = {"averaged_lqi": "averaged LQI", "floquet_lqi": "Floquet LQI", "mpc": "MPC"}
     lines = [f"| env | controller | success {head} | mean cost {head} | violation rate {head} |",
@@ -290,7 +297,9 @@ def build_parser():
     ap.add_argument("--runs", dest="runs", type=Path, default=Path("runs"),
                     help="where train.py keeps its runs (default runs)")
     ap.add_argument("--no-multipliers", action="store_true", help="skip the closed-loop Floquet multiplier analysis")
-    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS))
+    ap.add_argument("--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS), choices=list(SCENARIOS),
+                    help="default: all but frequency (which re-designs and runs every controller at "
+                         f"{', '.join(f'{f:g}x' for f in _frequency.FACTORS)} the hawkmoth's wingbeat frequency)")
     ap.add_argument("--summary", type=Path, metavar="JSON",
                     help="only print the compact table (success, cost, violation rate per scenario) of a saved --json")
     cli.add_deprecated(ap, "--seed", "--episode-seed", "episode_seed", type=cli.integer_type(0, cli.SEED_MAX))
@@ -348,11 +357,13 @@ def main(argv=None):
         model = ControlModel.from_env(env)
         env.close()
         rows = {}  # key -> (label, [policies])
+        specs = {}  # key -> controller entry (re-designed per factor by the frequency scenario)
         bar.set_description(f"{alias}: designs")
         for name in classical:
             spec = controllers.controller(name)
             if spec.supports(model):
                 rows[spec.key] = (spec.label, [spec.build(model)])
+                specs[spec.key] = spec
         if not args.no_multipliers:
             cd = classical_designs(model, multipliers=True)
             multipliers[env_id] = _multipliers(model, cd, sweep=alias in ("hawkmoth", "bird"))
@@ -366,6 +377,14 @@ def main(argv=None):
                 if alias not in SCENARIOS[sc]:
                     continue
                 bar.set_description(f"{alias}: {label}, {sc}")
+                if sc == "frequency":
+                    per_f = _frequency.frequency_scenario(env_id, args.episodes, episode_seeds[0],
+                                                          controller=specs.get(key), policy=pols[0])
+                    res_env[key][sc] = {f"x{f:g}": {k: r[k] for k in (*POOLED, *POOLED.values(), *CONSTRAINT_KEYS)
+                                                    if k in r} for f, r in per_f.items()}
+                    lines += [(env_id, label, f"frequency {f:g}x", r) for f, r in per_f.items()]
+                    bar.update(len(pols) * len(episode_seeds))
+                    continue
                 per_run, sources = [], []
                 for pol in pols:
                     for es in episode_seeds:
@@ -382,7 +401,8 @@ def main(argv=None):
                     res_env[key].update({k: v for k, v in r.items() if k != "dt"})
                     res_env[key]["_trajectory"] = trajs[0]
                 else:
-                    res_env[key][sc] = {k: r[k] for k in (*POOLED, *POOLED.values(), *CONSTRAINT_KEYS) if k in r}
+                    res_env[key][sc] = {k: r[k] for k in (*POOLED, *POOLED.values(), *CONSTRAINT_KEYS, *OWN_KEYS)
+                                        if k in r}
                 name = label if len(pols) == 1 else f"{label} ({len(pols)} runs)"
                 lines.append((env_id, name, sc, r))
         results[env_id] = res_env
@@ -399,6 +419,13 @@ def main(argv=None):
               f"{_num(r, 'mean_cost', 'mean_cost_ci95', '.3g')} | {r['mean_effort']:.4f} | "
               f"{r.get('violation_rate', nan):.3f} | {r.get('mean_worst_margin', nan):.2f} / "
               f"{r.get('min_worst_margin', nan):.2f} |")
+    own = [(e, n, r) for e, n, sc, r in lines if "success_rate_own_cycle" in r and sc == "randomized"]
+    if own:
+        say("\nRandomised animals: success against the nominal cycle and against each animal's own trim cycle")
+        say("| env | controller | success (nominal cycle) | success (own cycle) |")
+        say("|---|---|---|---|")
+        for env_id, name, r in own:
+            say(f"| {env_id} | {name} | {_pct(r)} | {_pct(r, 'success_rate_own_cycle')} |")
     if any(" runs)" in ln[1] for ln in lines):
         say("(n runs: mean over the training runs, 95 % t interval over the runs)")
     if multipliers:
