@@ -6,7 +6,8 @@ periodic orbit of the randomised animal: whatever the controller does within its
 animal settles on a nearby cycle of its own, whose pitch rate and heave within the wingbeat can
 differ from the nominal cycle by more than the success radius. Its own cycle is the reachable
 reference: the hover cycle of that animal (hawkmoth, torque gauge U2 = 0, U1 re-solved) or its
-level-flight cycle (bird, the flapping amplitude re-solved, the shoulder at its offset position).
+level-flight cycle (bird, the flapping amplitude re-solved; its shoulder-position offset is an
+input offset the root action cancels, so the own cycle keeps the nominal shoulder position).
 
 * :func:`solve_grid` — the cycles on the grid :data:`GRIDS` (per axis: the randomisation deltas
   of :data:`flapenv.registry.FLIERS` ``[flier].randomizable``, relative for mass and inertia,
@@ -45,14 +46,18 @@ from flapenv.trimming import GRID_STEPS, cache_dir
 __all__ = ["GRIDS", "OwnCycleGrid", "solve_grid", "grid_for", "weighted_distance", "main"]
 
 #: Grid axes per flier: (randomisable name, deltas). ±20 % of mass and inertia (the evaluator
-#: randomises ±10 %), ±1 cm of the bird's shoulder position (the evaluator: ±0.5 cm). The
+#: randomises ±10 %). The
 #: cubic interpolation's error at the cell centres is recorded in the files and printed by
 #: ``python -m flapenv.own_cycles``: 7 points per axis for the hawkmoth (5 gave 3e-3 of the
-#: 0.5 success radius), 5 for the bird's three axes (125 level-flight solves).
+#: 0.5 success radius), 5 for the bird.
 GRIDS = {
     "hawkmoth": (("mass", np.linspace(-0.2, 0.2, 7)), ("inertia", np.linspace(-0.2, 0.2, 7))),
-    "bird": (("mass", np.linspace(-0.2, 0.2, 5)), ("inertia", np.linspace(-0.2, 0.2, 5)),
-             ("root_offset", np.linspace(-0.01, 0.01, 5))),
+    # the bird's root offset is not an axis: it is an offset of the shoulder-position input,
+    # which the root action cancels exactly (±0.5 cm in the evaluator, ±1 cm authority), while the
+    # level-flight cycle with the offset kept and the amplitude re-trimmed is another flight
+    # altogether (±0.5 cm: A_sx* 62° / 26°, 26 / 11 m/s instead of 43° at 19 m/s) — not a reference
+    # a controller should be asked to reach. Its own cycle is that of its mass and inertia.
+    "bird": (("mass", np.linspace(-0.2, 0.2, 5)), ("inertia", np.linspace(-0.2, 0.2, 5))),
 }
 _VERSION = 1
 
@@ -170,15 +175,23 @@ def _solver(flier, params):
             return r.x.copy(), np.array([r.U1, 0.0]), (r.x0, r.U1)
 
         return solve
-    from flapenv.studies.bird import bird_trim_cycle
+    from flapenv.studies.bird import level_flight
 
     def solve(pt, guess):
         b = params.body
         q = dataclasses.replace(params, r_sh_z=params.r_sh_z + pt.get("root_offset", 0.0),
                                 body=dataclasses.replace(b, mass=b.mass * (1.0 + pt.get("mass", 0.0)),
                                                          I_yy=b.I_yy * (1.0 + pt.get("inertia", 0.0))))
-        tc = bird_trim_cycle(q, n_steps=steps)
-        return tc.x.copy(), np.array([tc.inputs["A_sx"], tc.inputs["r_sh_z"]]), None
+        # what flapenv.studies.bird.bird_trim_cycle solves, continued from a neighbour's cycle
+        kw = dict(n_segments=4, n_steps=steps, tol=1e-9)
+        r = None
+        if guess is not None:
+            r = level_flight(q, guess[1], x_guess=guess[0], **kw)
+        if r is None or not r.success:
+            r = level_flight(q, 43.4, **kw)
+        if not r.success:
+            raise RuntimeError(f"bird own cycle at {pt}: {r.message}")
+        return r.x.copy(), np.array([r.A_sx, q.r_sh_z]), (r.x[:-1][:: steps // 4][:4].copy(), r.A_sx_deg)
 
     return solve
 
@@ -194,10 +207,12 @@ def solve_grid(flier: str, params=None, progress=None, check_error: bool = True)
     solve = _solver(flier, params)
     idx = list(np.ndindex(*shape))
     it = progress(idx) if progress is not None else idx
-    X, U, guess = None, None, None
+    X, U, guesses = None, None, {}
     for ii in it:
         pt = {a: float(values[d][ii[d]]) for d, a in enumerate(axes)}
-        x, u, guess = solve(pt, guess)
+        # continuation from a solved neighbour (one index lower along the last axis that allows it)
+        prev = next((ii[:d] + (ii[d] - 1,) + ii[d + 1:] for d in reversed(range(len(ii))) if ii[d] > 0), None)
+        x, u, guesses[ii] = solve(pt, guesses.get(prev))
         if X is None:
             X = np.empty(shape + x.shape)
             U = np.empty(shape + u.shape)

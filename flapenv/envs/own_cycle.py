@@ -1,7 +1,7 @@
 """Success against each randomised animal's own trim cycle (``info["is_success_own_cycle"]``).
 
-A randomised animal (mass, inertia, the bird's root offset) cannot stay on the nominal cycle: it
-settles on a cycle of its own. :class:`OwnCycleTracker` keeps, per member, that cycle on the
+A randomised animal (mass, inertia) cannot stay on the nominal cycle: it settles on a cycle of
+its own (the bird's root offset is an input offset its root action cancels: not an axis). :class:`OwnCycleTracker` keeps, per member, that cycle on the
 env grid, interpolated from :func:`flapenv.own_cycles.grid_for` at the episode's drawn
 parameters (the grid is loaded at the first randomised reset), and the success distance to it.
 A member that is not randomised is measured against the reference cycle itself, so the two

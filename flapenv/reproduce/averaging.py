@@ -128,6 +128,7 @@ def _figure(figures_dir, d, bird):
     a.semilogx(f, rho, "o-", label="Floquet: max |μ| (non-structural)")
     a.semilogx(f, np.exp(lam.real / (d["f_hz_1x"] * f)), ":", label="averaged: exp(Re λ̄ T)")
     a.axhline(1, color="k", lw=0.5)
+    a.set_ylim(0.8, max(2.0, 1.1 * float(np.max(rho))))
     for c in d["stability_changes"]:
         a.axvline(c["factor"], color="r", ls="--", lw=0.8)
     a.set_xlabel("frequency factor")

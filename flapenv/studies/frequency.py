@@ -36,7 +36,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
-from scipy.optimize import brentq, linear_sum_assignment
+from scipy.optimize import linear_sum_assignment
 
 from analysis import linearize as _linearize
 from analysis import averaged_equilibrium as _trim
@@ -149,6 +149,10 @@ def floquet_point(factor: float, p: Optional[HawkmothParams] = None, guess=None)
         orb = ha.hover_orbit(q, U2=0.0, x_guess=guess[0], U1_guess=guess[1] * Ud)
     if orb is None or not orb.success:
         orb = ha.hover_orbit(q, U2=0.0)
+    if not orb.success:  # no orbit (near the fold of the orbit family, docs/reproduction.md)
+        return dict(factor=float(factor), f_hz=q.f_hz, success=False, message=str(orb.message),
+                    U_R_over_U_dagger=float("nan"), multipliers=np.full(6, np.nan), exponents=np.full(6, np.nan),
+                    spectral_radius=float("nan"), x0=np.asarray(orb.x0), U1_over_U_dagger=float(orb.U1 / Ud))
     ref = ha.hover_orbit_reference(q, U2=0.0, x_guess=orb.x0, U1_guess=orb.U1, rtol=1e-10, tol=1e-9)
     ok = bool(orb.success and ref.success)
     mu = ref.multipliers if ref.success else orb.floquet.multipliers
@@ -268,27 +272,37 @@ def threshold_factor(factors, errors, level: float) -> Optional[float]:
     return float(math.exp(math.log(f[i]) + s * (math.log(f[i + 1]) - math.log(f[i]))))
 
 
-def stability_changes(points, p=None, tol: float = 1e-4) -> list:
+def stability_changes(points, p=None, rtol: float = 1e-3, max_steps: int = 12, progress=None) -> list:
     """Factors where the full model's spectral radius crosses 1 between neighbouring sweep
-    points, located by bisection (each evaluation a hover orbit and its Floquet data)."""
+    points, located by bisection in log(factor) to ``rtol`` (each evaluation a hover orbit and
+    its Floquet data, continued from the bracket's nearer end; a bracket whose midpoint orbit
+    does not converge is reported unrefined, ``refined=False``)."""
+    brackets = [(a, b) for a, b in zip(points[:-1], points[1:]) if a["success"] and b["success"]
+                and (a["spectral_radius"] - 1.0) * (b["spectral_radius"] - 1.0) <= 0]
+    it = progress(brackets) if progress is not None else brackets
     out = []
-    for a, b in zip(points[:-1], points[1:]):
-        ra, rb = a["spectral_radius"] - 1.0, b["spectral_radius"] - 1.0
-        if not (a["success"] and b["success"]) or ra * rb > 0:
-            continue
-        guess = [(a["x0"], a["U1_over_U_dagger"])]
-
-        def g(f):
-            pt = floquet_point(f, p, guess=guess[0])
-            guess[0] = (pt["x0"], pt["U1_over_U_dagger"])
-            return pt["spectral_radius"] - 1.0
-
-        fc = brentq(g, a["factor"], b["factor"], xtol=tol * a["factor"])
-        pt = floquet_point(fc, p, guess=guess[0])
-        out.append(dict(factor=float(fc), f_hz=pt["f_hz"], direction="stabilises" if rb < 0 else "destabilises",
-                        meaning=f"the full model {'becomes stable' if rb < 0 else 'becomes unstable'} as the factor "
-                                f"rises through {fc:.4g}",
-                        exponents=pt["exponents"], multipliers=pt["multipliers"]))
+    for a, b in it:
+        lo, hi, refined = a, b, True
+        for _ in range(max_steps):
+            if hi["factor"] / lo["factor"] - 1.0 < rtol:
+                break
+            fm = math.sqrt(lo["factor"] * hi["factor"])
+            mid = floquet_point(fm, p, guess=(lo["x0"], lo["U1_over_U_dagger"]))
+            if not mid["success"]:
+                refined = False
+                break
+            if (lo["spectral_radius"] - 1.0) * (mid["spectral_radius"] - 1.0) <= 0:
+                hi = mid
+            else:
+                lo = mid
+        fc = math.sqrt(lo["factor"] * hi["factor"])
+        up = b["spectral_radius"] < 1.0  # stable above the crossing
+        out.append(dict(factor=float(fc), bracket=(lo["factor"], hi["factor"]), refined=refined,
+                        f_hz=fc * (p or HawkmothParams()).f_hz, direction="stabilises" if up else "destabilises",
+                        meaning=f"the full model {'becomes stable' if up else 'becomes unstable'} as the frequency "
+                                f"rises through {fc:.4g}x",
+                        below=dict(spectral_radius=lo["spectral_radius"], exponents=lo["exponents"]),
+                        above=dict(spectral_radius=hi["spectral_radius"], exponents=hi["exponents"])))
     return out
 
 
@@ -314,7 +328,8 @@ def frequency_sweep(factors: Sequence[float] = DEFAULT_FACTORS, p: Optional[Hawk
         near = min((g for g in pts if pts[g]["success"]), key=lambda g: abs(math.log(g / f)), default=None)
         guess = None if near is None else (pts[near]["x0"], pts[near]["U1_over_U_dagger"])
         pt = floquet_point(f, base, guess=guess)
-        pt["errors"] = {name: match_modes(pt["exponents"], a["eigenvalues"]) for name, a in avg.items()}
+        if pt["success"]:
+            pt["errors"] = {name: match_modes(pt["exponents"], a["eigenvalues"]) for name, a in avg.items()}
         if closed_loop and pt["success"]:
             tr = _env_cycle(f, base, pt)
             if tr is not None:
@@ -329,7 +344,7 @@ def frequency_sweep(factors: Sequence[float] = DEFAULT_FACTORS, p: Optional[Hawk
             err = [q["errors"][name][kind] for q in ok]
             slopes[f"{name}/{kind}"] = fit_slope(fs, err)
             thresholds[f"{name}/{kind}"] = {"5%": threshold_factor(fs, err, 0.05), "1%": threshold_factor(fs, err, 0.01)}
-    changes = stability_changes(ok, base) if locate else []
+    changes = stability_changes(ok, base, progress=progress) if locate else []
     avg_unstable = bool(np.max(avg["exact"]["eigenvalues"].real) > 1e-9)
     out = dict(factors=factors, averaged=avg, points=points, slopes=slopes, thresholds=thresholds,
                stability_changes=changes, averaged_unstable=avg_unstable, n=base.n, f_hz_1x=base.f_hz)
