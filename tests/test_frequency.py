@@ -137,3 +137,24 @@ def test_randomised_member_is_measured_against_its_own_cycle():
     _, _, _, _, info = venv.step(np.zeros((4, 2)))
     assert info["is_success_own_cycle"].dtype == bool
     venv.close()
+
+
+def test_evaluator_frequency_scenario_and_own_cycle_rows():
+    from controllers import registry as controllers
+    from controllers.benchmark.episodes import evaluate_controller
+    from controllers.benchmark.evaluate import DEFAULT_SCENARIOS, SCENARIOS
+    from controllers.benchmark.frequency import frequency_scenario
+    from flapenv.envs.control import ControlModel
+
+    assert "frequency" not in DEFAULT_SCENARIOS
+    assert set(SCENARIOS["frequency"]) == {"hawkmoth", "hawkmoth_altitude", "hawkmoth_gusts"}
+    spec = controllers.controller("floquet_lqr")
+    res = frequency_scenario("flapenv/HawkmothHover-v0", 4, 0, controller=spec, factors=(3.0,))
+    assert set(res) == {3.0} and 0.0 <= res[3.0]["success_rate"] <= 1.0
+    # own-cycle success: the nominal success when nothing is randomised
+    env = gym.make("flapenv/HawkmothHover-v0").unwrapped
+    pol = spec.build(ControlModel.from_env(env))
+    r = evaluate_controller(pol, "flapenv/HawkmothHover-v0", 6, seed=1)
+    assert r["success_rate_own_cycle"] == r["success_rate"]
+    r = evaluate_controller(pol, "flapenv/HawkmothHover-v0", 6, seed=1, env_kwargs={"randomize": {"mass": 0.1}})
+    assert 0.0 <= r["success_rate_own_cycle"] <= 1.0
