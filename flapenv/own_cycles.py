@@ -217,7 +217,7 @@ def solve_grid(flier: str, params=None, progress=None, check_error: bool = True)
             X = np.empty(shape + x.shape)
             U = np.empty(shape + u.shape)
         X[ii], U[ii] = x, u
-    meta = dict(version=_VERSION, params=params_record(params), grid_steps=GRID_STEPS[flier],
+    meta = dict(version=_VERSION, params=_record(flier, params), grid_steps=GRID_STEPS[flier],
                 source="flapenv.own_cycles.solve_grid")
     grid = OwnCycleGrid(flier, axes, values, X, U, meta)
     if check_error:
@@ -231,8 +231,17 @@ def solve_grid(flier: str, params=None, progress=None, check_error: bool = True)
     return grid
 
 
+def _record(flier, params) -> dict:
+    """The parameter record a grid is identified by; the bird's flapping amplitude is an unknown
+    of every level-flight solve (an env's parameters carry the solved one), so it is left out."""
+    rec = json.loads(json.dumps(params_record(params)))
+    if flier == "bird":
+        rec["gait"]["shoulder_z"]["amplitude"] = None
+    return rec
+
+
 def _key(flier, params):
-    return json.dumps({"flier": flier, "grid": GRID_STEPS[flier], "version": _VERSION, "params": params_record(params),
+    return json.dumps({"flier": flier, "grid": GRID_STEPS[flier], "version": _VERSION, "params": _record(flier, params),
                        "axes": [[a, list(map(float, v))] for a, v in GRIDS[flier]]}, sort_keys=True)
 
 
@@ -241,7 +250,7 @@ def shipped_path(flier: str) -> Path:
 
 
 def _fits(grid, flier, params) -> bool:
-    return (grid.meta.get("params") == json.loads(json.dumps(params_record(params)))
+    return (grid.meta.get("params") == _record(flier, params)
             and grid.meta.get("grid_steps") == GRID_STEPS[flier] and grid.meta.get("version") == _VERSION
             and grid.axes == tuple(a for a, _ in GRIDS[flier])
             and all(np.array_equal(v, w) for v, (_, w) in zip(grid.values, GRIDS[flier])))
