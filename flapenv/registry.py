@@ -305,7 +305,7 @@ _HAWKMOTH = FlierSpec(
                # the averaging-vs-Floquet axis (docs/reproduction.md): the paper's 26.3 Hz times this
                # factor, the smoothing constant n held at its 1x value, the hover cycle re-solved and
                # cached for the factor; 0.35-30x: where the hover cycle is solved from the default guess
-               # (near 0.3x the orbit family folds, docs/reproduction.md)
+               # (near 0.3x that shooting does not converge, docs/reproduction.md)
                Argument("frequency_factor", 1.0, "flapping frequency as a multiple of the paper's 26.3 Hz "
                         "(n held; the hover cycle solved and cached for it, as for ``params``)", lo=0.35,
                         hi=30.0)),
