@@ -380,7 +380,7 @@ def pair_files(model, vecnormalize, model_path, *, replay_buffer=False):
         files.append((replay_buffer_path(model_path), rbytes))
     files += [(vecnormalize_path(model_path), pbytes), (model_path, zbytes)]
     record["previous"] = _pair_on_disk(model_path)
-    files.insert(0, (pair_record_path(model_path), dumps(record) + "\n"))
+    files.insert(0, (pair_record_path(model_path), (dumps(record) + "\n").encode()))
     return files, digest, sha256(pbytes)
 
 
