@@ -53,14 +53,13 @@ here, as one more ``add_...`` function.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Callable, Iterable, Optional, Sequence
 
 import flapenv.registry as registry  # (the module: the package also holds gymnasium's registry under that name)
 from flapenv import checks, jsonio
+from flapenv.checks import writable_path
 
 __all__ = ["EXIT_OK", "EXIT_FAILED", "EXIT_USAGE", "EXIT_LOCKED", "EXIT_INTERRUPTED", "SEED_MAX",
            "EPISODE_SEED_STRIDE", "UsageError", "parser", "add_env", "add_seeds", "add_episodes",
@@ -140,47 +139,6 @@ def env_type(text: str) -> str:
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"unknown task {text!r}; one of {', '.join(registry.TASKS)} (or their flapenv/... ids)") from None
-
-
-def writable_path(path, *, directory: bool = False, suffixes: Optional[Sequence[str]] = None) -> Path:
-    """``path`` as a Path, once it is known that the tool can write it there: a file (or, with
-    ``directory``, a directory) that exists and may be replaced, or a new one whose missing parent
-    directories can be made. ``suffixes`` (e.g. ``(".gif", ".mp4")``, compared in lower case):
-    the extensions the tool can write. Checked by making and removing a temporary file in the
-    nearest existing directory (so that a read-only filesystem or a file in the way is found even
-    as root, who ignores permissions). Raises ValueError saying why not."""
-    text = os.fspath(path)
-    if not str(text).strip():
-        raise ValueError("an empty path")
-    if "\0" in str(text):
-        raise ValueError(f"{text!r} contains a NUL character")
-    p = Path(text)
-    if suffixes is not None and p.suffix.lower() not in tuple(s.lower() for s in suffixes):
-        raise ValueError(f"{p}: unknown extension {p.suffix or '(none)'!r}; one of {', '.join(suffixes)}")
-    try:
-        if p.exists():
-            if directory and not p.is_dir():
-                raise ValueError(f"{p} is a file, not a directory")
-            if not directory and p.is_dir():
-                raise ValueError(f"{p} is a directory, not a file")
-            where = p if directory else p.parent
-        else:
-            where = p.parent
-            while not where.exists() and where != where.parent:
-                where = where.parent
-            if not where.is_dir():
-                raise ValueError(f"cannot write {p}: {where} is a file, not a directory")
-            most = os.pathconf(where, "PC_NAME_MAX") if hasattr(os, "pathconf") else 255
-            long = [part for part in p.relative_to(where).parts if len(os.fsencode(part)) > most] \
-                if p.is_relative_to(where) else []
-            if long:
-                raise ValueError(f"cannot write {p}: the name {long[0][:40]!r}... is longer than {most} bytes")
-        fd, probe = tempfile.mkstemp(prefix=".write-test.", dir=where)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        raise ValueError(f"cannot write {p}: {exc.strerror or exc}") from None
-    return p
 
 
 def output_type(*, directory: bool = False, suffixes: Optional[Sequence[str]] = None,
@@ -420,27 +378,27 @@ def write_json(path, obj) -> None:
 
 
 def dir_write_problem(path) -> Optional[str]:
-    """Why ``path`` cannot be a directory this process writes into, or None when it can: the
-    directory is made (with its parents) and a file created in it and removed. For checking a
-    tool's output directories before any work starts."""
-    path = Path(path)
+    """Why ``path`` cannot be a directory this process writes into, or None when it can (then
+    the directory is made, with its parents): :func:`flapenv.checks.writable_path`. For checking
+    a tool's output directories before any work starts."""
     try:
-        path.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".write-test.", dir=path)
-        os.close(fd)
-        os.unlink(probe)
+        writable_path(path, directory=True)
+        Path(path).mkdir(parents=True, exist_ok=True)
+    except ValueError as exc:
+        return str(exc)
     except OSError as exc:
         return exc.strerror or str(exc)
     return None
 
 
 def file_write_problem(path) -> Optional[str]:
-    """Why ``path`` cannot be written as a file (it is a directory, or its directory is not
-    writable: :func:`dir_write_problem`), or None; the file itself is neither made nor touched."""
-    path = Path(path)
-    if path.is_dir():
-        return "is a directory"
-    return dir_write_problem(path.parent)
+    """Why ``path`` cannot be written as a file, or None (:func:`flapenv.checks.writable_path`;
+    the file itself is neither made nor touched)."""
+    try:
+        writable_path(path)
+    except ValueError as exc:
+        return str(exc)
+    return None
 
 
 def run(main: Callable[..., Optional[int]], argv=None, *, prog: Optional[str] = None) -> int:

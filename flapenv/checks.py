@@ -10,11 +10,14 @@ Python, never a perturbation size or a seed to us).
 from __future__ import annotations
 
 import math
-from typing import Iterable, Optional
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterable, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["is_number", "is_integer", "number", "integer", "choice", "finite_array"]
+__all__ = ["is_number", "is_integer", "number", "integer", "choice", "finite_array", "writable_path"]
 
 
 def is_number(v) -> bool:
@@ -84,3 +87,44 @@ def finite_array(name: str, v, *, shape: Optional[tuple] = None, ndim: Optional[
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} must be finite (no NaN or inf)")
     return a
+
+
+def writable_path(path, *, directory: bool = False, suffixes: Optional[Sequence[str]] = None) -> Path:
+    """``path`` as a Path, once it is known that the tool can write it there: a file (or, with
+    ``directory``, a directory) that exists and may be replaced, or a new one whose missing parent
+    directories can be made. ``suffixes`` (e.g. ``(".gif", ".mp4")``, compared in lower case):
+    the extensions the tool can write. Checked by making and removing a temporary file in the
+    nearest existing directory (so that a read-only filesystem or a file in the way is found even
+    as root, who ignores permissions). Raises ValueError saying why not."""
+    text = os.fspath(path)
+    if not str(text).strip():
+        raise ValueError("an empty path")
+    if "\0" in str(text):
+        raise ValueError(f"{text!r} contains a NUL character")
+    p = Path(text)
+    if suffixes is not None and p.suffix.lower() not in tuple(s.lower() for s in suffixes):
+        raise ValueError(f"{p}: unknown extension {p.suffix or '(none)'!r}; one of {', '.join(suffixes)}")
+    try:
+        if p.exists():
+            if directory and not p.is_dir():
+                raise ValueError(f"{p} is a file, not a directory")
+            if not directory and p.is_dir():
+                raise ValueError(f"{p} is a directory, not a file")
+            where = p if directory else p.parent
+        else:
+            where = p.parent
+            while not where.exists() and where != where.parent:
+                where = where.parent
+            if not where.is_dir():
+                raise ValueError(f"cannot write {p}: {where} is a file, not a directory")
+            most = os.pathconf(where, "PC_NAME_MAX") if hasattr(os, "pathconf") else 255
+            long = [part for part in p.relative_to(where).parts if len(os.fsencode(part)) > most] \
+                if p.is_relative_to(where) else []
+            if long:
+                raise ValueError(f"cannot write {p}: the name {long[0][:40]!r}... is longer than {most} bytes")
+        fd, probe = tempfile.mkstemp(prefix=".write-test.", dir=where)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ValueError(f"cannot write {p}: {exc.strerror or exc}") from None
+    return p

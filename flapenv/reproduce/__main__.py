@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import sys
-import tempfile
 import time
-from pathlib import Path
 
+from flapenv.checks import writable_path
 from flapenv.jsonio import write_json
 
 from .common import format_table
@@ -21,26 +19,13 @@ STUDIES = {"averaging-vs-floquet": "flapenv.reproduce.averaging"}
 
 def _output(directory):
     """argparse ``type`` of an output location, checked writable while parsing (before the
-    reproduction runs): the nearest existing directory takes a temporary file."""
+    reproduction runs)."""
 
     def conv(text):
-        p = Path(text)
         try:
-            if not text.strip() or "\0" in text:
-                raise OSError("an empty path" if not text.strip() else "a NUL character in the path")
-            if p.exists() and p.is_dir() != directory:
-                raise OSError(f"{p} is {'a file, not a directory' if directory else 'a directory, not a file'}")
-            where = p if directory and p.is_dir() else p.parent
-            while not where.exists() and where != where.parent:
-                where = where.parent
-            if not where.is_dir():
-                raise OSError(f"{where} is a file, not a directory")
-            fd, probe = tempfile.mkstemp(prefix=".write-test.", dir=where)
-            os.close(fd)
-            os.unlink(probe)
-        except (OSError, ValueError) as exc:
-            raise argparse.ArgumentTypeError(f"cannot write {text!r}: {getattr(exc, 'strerror', None) or exc}") from None
-        return p
+            return writable_path(text, directory=directory)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
 
     return conv
 

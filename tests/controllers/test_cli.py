@@ -154,5 +154,5 @@ def test_write_location_checks_name_the_problem_and_touch_nothing(tmp_path):
     assert not list((tmp_path / "new" / "dir").iterdir())  # the probe file is gone
     assert cli.dir_write_problem(tmp_path / "f" / "sub")  # "Not a directory"
     assert cli.file_write_problem(tmp_path / "out.json") is None and not (tmp_path / "out.json").exists()
-    assert cli.file_write_problem(tmp_path / "new") == "is a directory"
+    assert "is a directory" in cli.file_write_problem(tmp_path / "new")
     assert cli.file_write_problem(tmp_path / "f" / "x.json")
