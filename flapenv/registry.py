@@ -401,7 +401,7 @@ FLIERS: Mapping[str, FlierSpec] = MappingProxyType({"hawkmoth": _HAWKMOTH, "bird
 
 # -- the tasks -----------------------------------------------------------------------------------
 # Episodes are 40 wingbeats. Thresholds of the tasks beyond regulation: about the 5th percentile
-# of the return of the Floquet-LQR designed for the task over 100 seeded episodes (tests/test_tasks.py).
+# of the return of the Floquet-LQR designed for the task over 100 seeded episodes (tests/envs/test_tasks.py).
 _NO_GUST = tuple(s for s in SCENARIOS if s != "gust")  # the gust-schedule tasks have their gusts
 
 #: Climb transition target -> shipped cycle it regulates to.

@@ -113,7 +113,7 @@ def shifted_cycle(trim: TrimCycle, dz: float) -> TrimCycle:
     read z (it enters only through ż = w and the linear potential −m g z, whose gradient is
     constant; the compiled kernels' atoms are sin/cos φ, θ and the velocities), so the shifted
     states are a periodic orbit with the same state-transition matrices and multipliers
-    (tested by integrating the full model, ``tests/test_tasks.py``)."""
+    (tested by integrating the full model, ``tests/envs/test_tasks.py``)."""
     x = np.array(trim.x, dtype=float)
     x[:, 0] += float(dz)
     meta = dict(trim.meta, z_shift_m=float(dz), source_of_shift="flapenv.envs.tasks.hawkmoth.shifted_cycle")
