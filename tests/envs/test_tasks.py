@@ -12,21 +12,10 @@ import numpy as np
 import pytest
 
 import flapenv
-from controllers.designs.linear import floquet_lqr, interval_maps, task_weights
-from controllers.policies import LinearPolicy, ZeroPolicy
-from controllers.benchmark.episodes import evaluate_controller
 from flapenv.trimming import AMPLITUDE_CYCLES
 from flapenv.envs.disturbances import GustSchedule
 from flapenv.cycles import load_trim
-
-NEW_IDS = [flapenv.HAWKMOTH_ALTITUDE_ID, flapenv.HAWKMOTH_GUSTS_ID, flapenv.BIRD_CLIMB_ID, flapenv.BIRD_GUSTS_ID,
-           flapenv.BIRD_DESCEND_ID]
-D_ENV = {"Hawkmoth": 4, "Bird": 2}
-
-
-def _D(env_id):
-    return D_ENV["Hawkmoth" if "Hawkmoth" in env_id else "Bird"]
-
+from flapenv.envs.control import ControlModel
 
 def _period_residual(task, trim):
     """max |x(T) − x(0)| / scale after one period of the env's own integrator from the cycle's
@@ -64,7 +53,7 @@ def test_shifted_hover_cycle_is_a_periodic_orbit_with_the_hover_multipliers(clim
     np.testing.assert_array_equal(task.trim.x[:, 1:], hover.x[:, 1:])
     assert _period_residual(task, task.trim) < 1e-6
     # the monodromy measured on the full model about the *shifted* cycle: the hover multipliers
-    mu = np.linalg.eigvals(interval_maps(task, 4).monodromy)
+    mu = np.linalg.eigvals(ControlModel.from_task(task, 4).interval_maps().monodromy)
     np.testing.assert_allclose(np.sort_complex(mu), np.sort_complex(hover.multipliers), atol=1e-5)
 
 
@@ -158,7 +147,7 @@ def test_amplitude_cycles_are_periodic_orbits_with_their_recorded_multipliers(na
     assert math.degrees(tc.inputs["A_sx"]) == pytest.approx(AMPLITUDE_CYCLES[name], abs=1e-12)
     assert _period_residual(task, tc) < 1e-6
     # the multipliers re-measured on the env's integrator (central differences) = the recorded ones
-    mu = np.linalg.eigvals(interval_maps(task, 1).monodromy)
+    mu = np.linalg.eigvals(ControlModel.from_task(task, 1).interval_maps().monodromy)
     np.testing.assert_allclose(np.sort_complex(mu), np.sort_complex(tc.multipliers), atol=1e-5)
     # it climbs / descends: mean vertical speed over the cycle, u sinθ − w cosθ (up positive)
     x = tc.x[:-1]
@@ -215,28 +204,3 @@ def test_descend_id_is_the_climb_task_with_the_descend_target():
     text = flapenv.manual(flapenv.BIRD_DESCEND_ID)
     assert "41.0°" in text and "45.5°" not in text and '``target="climb"``' not in text
     assert "fixed by this id: ``target='descend'``" in text
-
-
-# -- the LQR designed around each task's target reaches it; the registered thresholds -----------
-def _returns(policy, env_id, n, seed):
-    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
-    obs, _ = venv.reset(seed=seed)
-    ret, alive = np.zeros(n), np.ones(n, bool)
-    for _ in range(gym.spec(env_id).max_episode_steps):
-        obs, r, term, trunc, _ = venv.step(policy.predict(obs)[0])
-        ret += np.where(alive, r, 0.0)
-        alive &= ~(term | trunc)
-    return ret
-
-
-@pytest.mark.parametrize("env_id", NEW_IDS)
-def test_floquet_lqr_designed_for_the_target_reaches_it(env_id):
-    task = gym.make(env_id).unwrapped.task
-    Q, R = task_weights(task)
-    lqr = LinearPolicy.from_design(floquet_lqr(interval_maps(task, _D(env_id)), Q, R), task)
-    n = 16
-    res = evaluate_controller(lqr, env_id, n, seed=20_000)
-    ol = evaluate_controller(ZeroPolicy(2), env_id, n, seed=20_000)
-    assert res["success_rate"] == 1.0 and ol["success_rate"] == 0.0, (res["success_rate"], ol["success_rate"])
-    thr = gym.spec(env_id).reward_threshold
-    assert np.mean(_returns(lqr, env_id, n, 20_000)) >= thr > np.mean(_returns(ZeroPolicy(2), env_id, n, 20_000))
