@@ -2,8 +2,9 @@
 climb and descent transitions and gust schedule. The contract (checkers, seeding, scalar == vector,
 validation) runs for these ids in test_envs.py and test_env_contract.py; here is their physics:
 the target cycles are periodic orbits of the full model with the recorded multipliers, the
-observation is the deviation from the target, the gusts arrive when and as large as scheduled,
-and the Floquet-LQR designed around each target reaches it."""
+observation is the deviation from the target, and the gusts arrive when and as large as
+scheduled (that the Floquet-LQR designed around each target reaches it:
+tests/controllers/test_task_baselines.py)."""
 
 import math
 
