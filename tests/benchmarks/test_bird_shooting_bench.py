@@ -3,7 +3,7 @@
 Prints the full reference solve (paper settings: M = 5, 152 RK4 steps per period, semi-analytical
 Jacobians, from the paper's guess, max|E| < 1e-5), the time per Levenberg–Marquardt pass and per
 load evaluation, a cProfile summary, and the speed-up over the authors' code measured on this
-machine (issue 4: ≈ 1,140 s for M = 2 / 70 steps, ≈ 4,600 s for M = 5). Ratios are from one run;
+machine (before the compiled kernels: ≈ 1,140 s for M = 2 / 70 steps, ≈ 4,600 s for M = 5). Ratios are from one run;
 no wall-clock assertions.
 """
 

@@ -7,7 +7,7 @@ Equal work: each of the five is ``controllers.agents.training.main`` with the sw
 (the tuned PPO configuration, periodic evaluation and checkpoint every 100k steps) followed by
 the sweep's final evaluation (100 seeded episodes, nominal), run in this process one after
 another (imports paid once: the strictest baseline). The sweep's wall time includes starting
-Ray. Target of the issue: sequential / sweep >= 1.8 on 2 cores.
+Ray. Target: sequential / sweep >= 1.8 on 2 cores.
 
 Five equal one-CPU trials on two cores run in rounds of 2 + 2 + 1, so no scheduler can beat
 5/3 = 1.67x; running all five at once (``cpus_per_trial=0.4``) does not help on this machine,
@@ -69,7 +69,7 @@ def test_five_seed_ppo_sweep_vs_sequential(tmp_path):
     print((tmp_path / "sweep" / "aggregate.md").read_text())
     print(f"\n5-seed PPO on the hawkmoth, {cores} cores: sequential {sequential:.1f} s "
           f"({', '.join(f'{d:.1f}' for d in each)}); Ray sweep {wall:.1f} s incl. Ray start: {sequential / wall:.2f}x "
-          f"(issue target 1.8x; bound for one-CPU trials {sequential / ideal:.2f}x = sequential / ideal makespan "
+          f"(target 1.8x; bound for one-CPU trials {sequential / ideal:.2f}x = sequential / ideal makespan "
           f"{ideal:.1f} s); Ray's overhead {overhead:.1f} s = {overhead / ideal:.0%} of the makespan")
     print(json.dumps({"sequential_s": sequential, "per_trial_s": each, "sweep_s": wall, "ratio": sequential / wall,
                       "ideal_makespan_s": ideal, "overhead_s": overhead}))

@@ -260,7 +260,7 @@ def test_hawkmoth_rejects_horizontal_gust():
         gym.make(flapenv.HAWKMOTH_ID, gust={"direction": "horizontal"})
 
 
-# -- hostile input (issue: nothing silently wrong) ---------------------------------------------
+# -- hostile input (nothing silently wrong) ---------------------------------------------
 def test_per_reset_randomize_applies_to_that_episode_only(env_id):
     env = gym.make(env_id)
     core = env.unwrapped.core
