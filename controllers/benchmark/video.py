@@ -92,8 +92,12 @@ def side_by_side(left, right):
 
 def steps_per_decision(env) -> int:
     """The RK4 steps of one decision of the task ``env`` (``--frames-per-decision`` divides it)."""
-    model = _control_model(registry.task(env).id)
-    return model.trim.n_nodes // model.decisions_per_wingbeat
+    e = gym.make(registry.task(env).id)
+    try:
+        model = e.unwrapped.control_model()  # (cheap: its cycle maps are computed on demand)
+        return model.trim.n_nodes // model.decisions_per_wingbeat
+    finally:
+        e.close()
 
 
 #: browsers play GIF frames shorter than this at 100 ms (and GIF durations are whole centiseconds)
