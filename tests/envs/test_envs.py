@@ -511,7 +511,7 @@ def test_compile_notice_only_when_a_kernel_is_not_cached(tmp_path):
     import subprocess
     import sys
 
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # the repository
     env = dict(os.environ, PYTHONPATH=root)
     e = gym.make(flapenv.HAWKMOTH_ID)  # compiled and cached by this process if it was not
     e.reset(seed=0)
