@@ -46,8 +46,10 @@ grows as ``μᵢ`` per wingbeat; no complex numbers in info), and after a step
 ``integration_ok``, ``reward_tracking`` and ``reward_effort`` (the reward's two terms) and
 ``is_success`` (not terminated and √(Σ wᵢ (δxᵢ/sᵢ)²) ≤ {radius:g}: what an episode ending now
 would count as), ``constraint_margin`` (one margin per state, ``1 − |δxᵢ|/envelopeᵢ``, then
-per action, ``1 − |aⱼ|``; negative = violated), ``constraint_violation``, and with actuator
-realism on ``applied_action``.
+per action, ``1 − |aⱼ|``; negative = violated), ``constraint_violation``, with actuator
+realism on ``applied_action``, and on tasks whose randomised animals have their own trim cycles
+(:mod:`flapenv.own_cycles`) ``is_success_own_cycle`` (the same test against the member's own
+cycle, interpolated on a grid of the randomised parameters: what a randomised animal can reach).
 
 ## Invalid input
 Actions outside ``[-1, 1]`` are clipped to it, silently (no warning, as Gymnasium's Box
@@ -210,6 +212,51 @@ def manual(name: str) -> str:
     return "\n".join(parts) + "\n"
 
 
+PAGE = "docs/environments.md"
+
+
+def page() -> str:
+    """``docs/environments.md``: every registered task's manual, rendered from the declarations
+    (``python -m flapenv.envs.manual --write``; a test fails when the committed page is stale)."""
+    head = ["# The environments", "",
+            "Every registered id's manual, rendered from its declaration in `flapenv/registry.py` by",
+            "`python -m flapenv.envs.manual --write` (the same text as `flapenv.manual(alias)`,",
+            "`env.unwrapped.manual()` and the env classes' docstrings). Contents:", ""]
+    head += [f"- [`{s.id}`](#{s.alias.replace('_', '-')}) (`{s.alias}`): {s.summary}" for s in registry.TASKS.values()]
+    head += ["", "![the hawkmoth under a gust (left) and the bird (right), the trim reference in grey; "
+             "`python docs/analyses/render_frames.py`](img/frames.png)"]
+    body = []
+    for spec in registry.TASKS.values():
+        text = manual(spec.alias).replace("\n## ", "\n### ")
+        body += ["", f'<a id="{spec.alias.replace("_", "-")}"></a>', "", f"## `{spec.id}`", "", text.rstrip("\n")]
+    return "\n".join(head + body) + "\n"
+
+
+def main(argv=None):
+    import argparse
+    from pathlib import Path
+
+    ap = argparse.ArgumentParser(prog="python -m flapenv.envs.manual", description="Print or write the env manuals.")
+    ap.add_argument("tasks", nargs="*", help="aliases or ids to print (default: all)")
+    ap.add_argument("--write", action="store_true", help=f"write {PAGE} (from the repository root)")
+    ap.add_argument("--check", action="store_true", help=f"exit 1 if {PAGE} is not what --write would write")
+    args = ap.parse_args(argv)
+    if args.write or args.check:
+        path = Path(PAGE)
+        if args.check:
+            current = path.read_text() if path.is_file() else ""
+            print(f"{PAGE} is up to date" if current == page() else f"{PAGE} is stale: python -m flapenv.envs.manual --write")
+            return 0 if current == page() else 1
+        path.write_text(page())
+        print(f"wrote {PAGE}")
+        return 0
+    for name in args.tasks or registry.TASKS:
+        try:
+            print(manual(name))
+        except ValueError as exc:
+            ap.error(str(exc))
+    return 0
+
+
 if __name__ == "__main__":  # pragma: no cover
-    for name in sys.argv[1:] or registry.TASKS:
-        print(manual(name))
+    sys.exit(main())

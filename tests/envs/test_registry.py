@@ -162,3 +162,13 @@ def test_control_model_is_built_from_the_env(monkeypatch):
     venv = gym.make_vec(flapenv.BIRD_ID, num_envs=2, vectorization_mode="vector_entry_point")
     assert env.control_model() == "model" and venv.control_model() == "model"
     assert seen == [env, venv]
+
+
+def test_the_environments_page_is_the_rendered_manuals():
+    """docs/environments.md is what ``python -m flapenv.envs.manual --write`` renders."""
+    from pathlib import Path
+
+    from flapenv.envs.manual import PAGE, page
+
+    root = Path(__file__).resolve().parents[2]
+    assert (root / PAGE).read_text() == page(), "stale: python -m flapenv.envs.manual --write"
