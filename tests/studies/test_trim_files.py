@@ -166,6 +166,28 @@ def test_a_damaged_cache_entry_is_discarded_with_a_warning_and_re_solved(tmp_pat
     assert calls == ["hawkmoth", "hawkmoth"]
 
 
+@pytest.mark.parametrize("where", ["under a file", "full disk"])
+def test_an_unwritable_trim_cache_solves_in_memory_and_says_so(tmp_path, monkeypatch, capsys, where):
+    """A cache that cannot be written (a file in the way, or a full disk) costs the cache entry,
+    never the env: the cycle is solved, flown and reported as not cached; no file is left."""
+    if where == "under a file":
+        (tmp_path / "f").write_text("x")
+        monkeypatch.setenv("FLAPENV_CACHE_DIR", str(tmp_path / "f" / "cache"))
+    else:
+        monkeypatch.setenv("FLAPENV_CACHE_DIR", str(tmp_path))
+
+        def full(self, path):
+            raise OSError(28, "No space left on device")
+
+        monkeypatch.setattr(TrimCycle, "save", full)
+    env = gym.make(flapenv.HAWKMOTH_ID, params=HEAVY_MOTH)
+    err = capsys.readouterr().err
+    assert "not cached" in err, err
+    assert np.isfinite(env.reset(seed=0)[0]).all()
+    leftovers = [p for p in tmp_path.rglob("*") if p.is_file() and p.name != "f"]
+    assert not leftovers, leftovers
+
+
 _RACE = textwrap.dedent('''
     import os, sys, time
     from pathlib import Path
