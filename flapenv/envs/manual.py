@@ -70,7 +70,9 @@ inside the same ``step``, its last observation and info in ``infos["final_obs"]`
 ``gymnasium.wrappers.vector`` wrappers such as ``NormalizeObservation`` and CleanRL-style loops
 expect; ``examples/cleanrl_ppo.py``): ``step`` returns a finished member's last observation and
 the next ``step`` resets it (its action ignored, reward 0). ``metadata["autoreset_mode"]`` says
-which; both modes run the same episodes."""
+which; both modes run the same episodes. ``num_threads`` (default 1; ``"auto"``: the cores the
+process may use) splits the members' physics over threads in contiguous blocks, with results
+bit-identical for any count; one thread by default so that SB3, torch or Ray keep the cores."""
 
 
 def _g(v) -> str:

@@ -34,8 +34,9 @@ class FlierCore:
     to the shooting residual. A control decision spans ``steps_per_decision`` grid steps.
     """
 
-    def __init__(self, task: FlierTask, cfg: EnvConfig, n: int):
+    def __init__(self, task: FlierTask, cfg: EnvConfig, n: int, num_threads: int = 1):
         self.task, self.cfg, self.n = task, cfg, int(n)
+        self.num_threads = int(num_threads)  # the flier's advance splits the members over these
         tr = task.trim
         nodes = tr.n_nodes
         D = cfg.decisions_per_wingbeat
@@ -310,7 +311,7 @@ class FlierCore:
         self.applied = a
         u = self.u_ref + a * self.a_scale + self.u_offset
         x_new, ok = self.task.flier.advance_raw(self.t_grid[self.k], self.x, u, self.h, self.m, self._wind(),
-                                                self.mass_scale, self.inertia_scale)
+                                                self.mass_scale, self.inertia_scale, self.num_threads)
         if self.cfg.turbulence is not None:
             self.turb = self.cfg.turbulence.advance(self.turb, self.dt, noise)
         _kernels.post_step(x_new, ok, self.x, self.k, self.beat, self.m, self.nodes, self.x_ref, self.scale,

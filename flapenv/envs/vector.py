@@ -10,6 +10,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .. import checks, registry
+from ..models._threads import resolve_threads
 from .config import check_action, check_gusts, check_seed, make_task_and_config
 from .control import ControlModel
 from .manual import manual
@@ -60,6 +61,10 @@ class FlierVectorEnv(VectorEnv):
         ``gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point",
         autoreset_mode="next_step")``.
 
+    ``num_threads`` (default 1; ``"auto"``: the cores this process may use) splits the members'
+    physics over threads in contiguous blocks; results are bit-identical for any count. One
+    thread by default so that SB3, torch or Ray keep control of the cores.
+
     Both modes run the same episodes: member ``i`` draws the same numbers in the same order.
     ``reset(options={"reset_mask": mask})`` resets only the masked members (``mask``: boolean
     array of shape ``(num_envs,)``). Member ``i`` is seeded with ``seed + i`` (or ``seed[i]``
@@ -70,7 +75,7 @@ class FlierVectorEnv(VectorEnv):
     metadata = {"render_modes": [], "render_fps": 30, "autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs: int = 1, max_episode_steps: Optional[int] = None, render_mode: Optional[str] = None,
-                 *, task: str = "hawkmoth", autoreset_mode="same_step", **arguments):
+                 *, task: str = "hawkmoth", autoreset_mode="same_step", num_threads=1, **arguments):
         spec = registry.task(task)
         mode = parse_autoreset_mode(autoreset_mode)
         num_envs = checks.integer("num_envs", num_envs, lo=1)
@@ -82,7 +87,8 @@ class FlierVectorEnv(VectorEnv):
         self.task_spec = spec
         self.task, self.cfg = make_task_and_config(spec, arguments)
         self.num_envs = num_envs
-        self.core = FlierCore(self.task, self.cfg, self.num_envs)
+        self.num_threads = resolve_threads(num_threads)
+        self.core = FlierCore(self.task, self.cfg, self.num_envs, self.num_threads)
         self.single_observation_space, self.single_action_space = observation_and_action_spaces(self.core)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)

@@ -15,7 +15,8 @@ Calling convention (all arrays float64, C-contiguous; the Python wrappers in
   sign, 2 = σ frozen at ``IN[i, 6]`` (dσ/dφ̇ = 0).
 * ``C``: ``[m_b, m_b g, I_yb, ω, n, β_b]`` (:data:`C_LAYOUT`); ``K``: the generated constants.
 * Every function is ``njit`` through :mod:`flapenv.models._jit` (on-disk cache where writable,
-  no fastmath, no prange). Per-member helpers that take arrays never allocate and are compiled
+  no fastmath, no prange; the batched entry points release the GIL so that
+  :func:`flapenv.models._threads.for_blocks` can run member blocks on threads). Per-member helpers that take arrays never allocate and are compiled
   with ``_nrt=False``: no atomic reference counting of their array arguments on every call.
 * Per member ``i``: state ``X[i]`` (6) and inputs ``IN[i]`` = (t, U1, U2, w_gust, δ_m, δ_I, σ):
   time, torque amplitudes of τ = U1 cos ωt + U2 sin ωt, vertical gust [m/s, down] (the
@@ -312,7 +313,7 @@ def _fin6(a, b, c, d, e, f):
             and math.isfinite(e) and math.isfinite(f))
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", nogil=True)
 def advance_batch(row, mode, X0, T0, U, h, n_steps, W, DM, DI, C, K, Xo, ok):
     """``n_steps`` classical RK4 steps of size ``h`` per member, inputs held, vertical gust
     ``W[i, s, 1]`` during step s. A member whose state turns non-finite stays at its last finite

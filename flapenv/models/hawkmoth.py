@@ -95,6 +95,7 @@ from scipy.special import beta as _beta_fn
 
 from flapenv.checks import is_number, number
 
+from ._threads import for_blocks, resolve_threads
 from .protocol import AdvanceResult, as_mods, batch_inputs, check_state, count, rk4_advance_wind
 
 __all__ = [
@@ -1245,7 +1246,7 @@ class HawkmothFlier:
         """∂f/∂x, shape (..., 6, 6) (see :meth:`f_and_dfdx`)."""
         return self.f_and_dfdx(t, x, u, wind=wind, mods=mods)[1]
 
-    def advance(self, t0, x, u, h: float, n_steps: int, *, wind=None, mods=None):
+    def advance(self, t0, x, u, h: float, n_steps: int, *, wind=None, mods=None, num_threads=1):
         """``n_steps`` classical RK4 steps of size ``h`` [s], compiled, per member.
 
         Parameters
@@ -1264,6 +1265,9 @@ class HawkmothFlier:
             Air velocity held, or per step (the caller samples it, e.g. at the step midpoints);
             the vertical component [..., 1] is the gust (positive down).
         mods : Mods, dict or None
+        num_threads : int or "auto"
+            Threads the members are split over (contiguous blocks); results are bit-identical
+            for any count. ``"auto"``: the cores this process may use.
 
         Returns
         -------
@@ -1288,25 +1292,31 @@ class HawkmothFlier:
         if not np.all(np.isfinite(w)):
             raise ValueError("wind must be finite")
         ms, is_ = as_mods(mods, n)
-        row, mode, K, C = self.params._kernel_data
-        xo = np.empty((n, 6))
-        ok = np.empty(n, dtype=np.bool_)
-        _nb().advance_batch(row, mode, np.ascontiguousarray(x), t0, u, float(h), n_steps, w,
-                            ms - 1.0, is_ - 1.0, C, K, xo, ok)
+        xo, ok = self._advance_blocks(t0, np.ascontiguousarray(x), u, float(h), n_steps, w, ms - 1.0, is_ - 1.0,
+                                      resolve_threads(num_threads))
         return AdvanceResult(x=xo, ok=ok)
 
-    def advance_raw(self, t0, x, u, h, n_steps, wind, mass_scale, inertia_scale):
+    def advance_raw(self, t0, x, u, h, n_steps, wind, mass_scale, inertia_scale, num_threads=1):
         """:meth:`advance` without argument checks, for the environments' hot loop: ``t0`` (N,),
         ``x`` (N, 6), ``u`` (N, 2), ``mass_scale``, ``inertia_scale`` (N,), ``wind``
-        (N, n_steps, 2) or None, all float64 and C-contiguous; returns ``(x, ok)``."""
-        n = x.shape[0]
+        (N, n_steps, 2) or None, all float64 and C-contiguous, ``num_threads`` a positive int;
+        returns ``(x, ok)``."""
         if wind is None:
-            wind = self._zero_wind(n, n_steps)
+            wind = self._zero_wind(x.shape[0], n_steps)
+        return self._advance_blocks(t0, x, u, h, n_steps, wind, mass_scale - 1.0, inertia_scale - 1.0, num_threads)
+
+    def _advance_blocks(self, t0, x, u, h, n_steps, w, dm, di, num_threads):
         row, mode, K, C = self.params._kernel_data
+        n = x.shape[0]
         xo = np.empty((n, 6))
         ok = np.empty(n, dtype=np.bool_)
-        _nb().advance_batch(row, mode, x, t0, u, h, n_steps, wind, mass_scale - 1.0, inertia_scale - 1.0, C, K,
-                            xo, ok)
+        kernel = _nb().advance_batch
+
+        def block(lo, hi):
+            kernel(row, mode, x[lo:hi], t0[lo:hi], u[lo:hi], h, n_steps, w[lo:hi], dm[lo:hi], di[lo:hi], C, K,
+                   xo[lo:hi], ok[lo:hi])
+
+        for_blocks(n, num_threads, block)
         return xo, ok
 
     # ------------------------------------------------------------------ averaging split

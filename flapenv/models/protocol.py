@@ -128,15 +128,18 @@ class Flier(Protocol):
     def f_and_dfdx(self, t, x, u=None, *, wind=None, mods=None):
         """(dx/dt (..., n), ∂f/∂x (..., n, n)) from one kernel evaluation."""
 
-    def advance(self, t0, x, u, h: float, n_steps: int, *, wind=None, mods=None) -> AdvanceResult:
+    def advance(self, t0, x, u, h: float, n_steps: int, *, wind=None, mods=None,
+                num_threads=1) -> AdvanceResult:
         """``n_steps`` classical RK4 steps of size ``h`` from times ``t0`` (N,) and states
         ``x`` (N, n) with inputs ``u`` (N, n_u) held; ``wind`` (N, 2) held or (N, n_steps, 2)
-        per step (evaluated at each step's midpoint), or None."""
+        per step (evaluated at each step's midpoint), or None. The members are split over
+        ``num_threads`` threads (an int >= 1 or ``"auto"``), bit-identically for any count."""
 
-    def advance_raw(self, t0, x, u, h: float, n_steps: int, wind, mass_scale, inertia_scale):
+    def advance_raw(self, t0, x, u, h: float, n_steps: int, wind, mass_scale, inertia_scale, num_threads=1):
         """:meth:`advance` without argument checks (the environments' hot loop): every array
         float64 and C-contiguous, ``t0`` (N,), ``x`` (N, n), ``u`` (N, n_u), ``wind``
-        (N, n_steps, 2) or None, ``mass_scale``/``inertia_scale`` (N,); returns ``(x, ok)``."""
+        (N, n_steps, 2) or None, ``mass_scale``/``inertia_scale`` (N,), ``num_threads`` a
+        positive int; returns ``(x, ok)``."""
 
 
 @runtime_checkable

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import flapenv
+from flapenv.models._threads import available_cores
 
 pytestmark = pytest.mark.bench
 
@@ -100,6 +101,31 @@ def test_report_ratios():
             cells.append(s)
         ovh = f"{row['raw N=1'] / row['scalar'] - 1:.0%} / {row['raw N=1024'] / row['N=1024'] - 1:.0%}" if beats else "—"
         print(f"| {env_id} | " + " | ".join(cells) + f" | {ovh} |")
+
+
+@pytest.mark.parametrize("env_id", [flapenv.HAWKMOTH_ID, flapenv.BIRD_ID])
+def test_thread_scaling(env_id):
+    """Native vector env at N = 1024 per ``num_threads`` (1, 2 and all cores where more exist),
+    and the raw physics (``advance_raw``) beside it: env-steps/s and the speed-up over one thread."""
+    counts = sorted({1, 2, available_cores()})
+    rows = {}
+    for k in counts:
+        v = gym.make_vec(env_id, num_envs=1024, vectorization_mode="vector_entry_point", num_threads=k)
+        v.reset(seed=0)
+        acts = [v.action_space.sample() for _ in range(8)]
+        i = [0]
+
+        def vstep():
+            v.step(acts[i[0] % 8])
+            i[0] += 1
+
+        core = v.unwrapped.core
+        X, U, T, ones = core.x.copy(), np.tile(core.task.u_trim, (1024, 1)), core.t_abs(), np.ones(1024)
+        raw = _rate(lambda: core.task.flier.advance_raw(T, X, U, core.h, core.m, None, ones, ones, k)) * 1024
+        rows[k] = (_rate(vstep) * 1024, raw)
+    print(f"\n{env_id}, N = 1024, {available_cores()} cores: " + "; ".join(
+        f"{k} thread(s) {env:,.0f} env-steps/s ({env / rows[1][0]:.2f}×), physics {raw:,.0f} ({raw / rows[1][1]:.2f}×)"
+        for k, (env, raw) in rows.items()))
 
 
 @pytest.mark.parametrize("env_id", [flapenv.HAWKMOTH_ID, flapenv.BIRD_ID])

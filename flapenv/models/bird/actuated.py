@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from .._threads import for_blocks, resolve_threads
 from ..protocol import AdvanceResult, Mods, as_mods, check_state, count, rk4_advance_wind
 from . import kernel as _k
 from .kernel import body_wind
@@ -332,7 +333,8 @@ class BirdFlier:
         bs, _, L, _, _ = self._eval(t, x, u, wind, None, False)
         return L.reshape(bs + (3,))
 
-    def advance(self, t0, x, u, h: float, n_steps: int, *, wind=None, mods=None) -> AdvanceResult:
+    def advance(self, t0, x, u, h: float, n_steps: int, *, wind=None, mods=None,
+                num_threads=1) -> AdvanceResult:
         """``n_steps`` classical RK4 steps of size ``h`` [s] from times ``t0`` (N,) and states
         ``x`` (N, 4) with inputs ``u`` (N, 2) held (broadcastable; None: :attr:`u_nominal`).
 
@@ -340,7 +342,8 @@ class BirdFlier:
         midpoint, held over its four stages), or None. On the grid (``h`` the grid step, ``t0``
         grid or half-grid times) the tables are used by index; otherwise they are built for the
         off-grid stage times. A member that turns non-finite is frozen at its last finite state
-        and reported in ``ok``; nothing raises mid-batch.
+        and reported in ``ok``; nothing raises mid-batch. ``num_threads`` (an int >= 1 or
+        ``"auto"``): threads the members are split over, bit-identically for any count.
         """
         x = check_state(x, 4, self.state_names)
         if x.ndim != 2:
@@ -353,12 +356,13 @@ class BirdFlier:
         t0 = self._times(t0, (N,), N, "t0")
         if not np.all(np.isfinite(t0)):
             raise ValueError("t0 must be finite")
+        threads = resolve_threads(num_threads)
         slots = self._grid_slots(t0, h, n_steps)
         if slots is not None:
-            return self._advance(slots, x, u, h, n_steps, wind, mods)
-        return self._advance_off_grid(t0, x, u, h, n_steps, wind, mods)
+            return self._advance(slots, x, u, h, n_steps, wind, mods, threads)
+        return self._advance_off_grid(t0, x, u, h, n_steps, wind, mods, threads)
 
-    def advance_raw(self, t0, x, u, h: float, n_steps: int, wind, mass_scale, inertia_scale):
+    def advance_raw(self, t0, x, u, h: float, n_steps: int, wind, mass_scale, inertia_scale, num_threads=1):
         """:meth:`advance` without argument checks, for the environments' hot loop: ``t0`` (N,),
         ``x`` (N, 4), ``u`` (N, 2), ``mass_scale``, ``inertia_scale`` (N,), ``wind``
         (N, n_steps, 2) or None, all float64; returns ``(x, ok)`` (new arrays). Off the grid it
@@ -366,16 +370,25 @@ class BirdFlier:
         slots = self._grid_slots(t0, h, n_steps)
         if slots is None:
             r = self.advance(t0, x, u, h, n_steps, wind=wind,
-                             mods=Mods(mass_scale, inertia_scale))
+                             mods=Mods(mass_scale, inertia_scale), num_threads=num_threads)
             return r.x, r.ok
         X = np.array(x, dtype=np.float64, order="C")
         ok = np.empty(len(X), dtype=np.bool_)
-        has_wind = wind is not None
-        _k.advance_batch(self._tables.arrays, self._par, slots, X, _k.as_arg(u[:, 0]),
-                         _k.as_arg(u[:, 1]), _k.as_arg(mass_scale), _k.as_arg(inertia_scale),
-                         _k.as_arg(wind) if has_wind else _NO_WIND3, has_wind, float(h),
-                         int(n_steps), ok)
+        self._kernel(slots, X, _k.as_arg(u[:, 0]), _k.as_arg(u[:, 1]), _k.as_arg(mass_scale),
+                     _k.as_arg(inertia_scale), None if wind is None else _k.as_arg(wind), float(h),
+                     int(n_steps), ok, num_threads)
         return X, ok
+
+    def _kernel(self, slots, X, A, rz, ms, Is, W, h, n_steps, ok, num_threads):
+        """The compiled RK4 on member blocks (in place on X and ok); ``W`` None: no wind."""
+        tab, par = self._tables.arrays, self._par
+        has_wind = W is not None
+
+        def block(lo, hi):
+            _k.advance_batch(tab, par, slots[lo:hi], X[lo:hi], A[lo:hi], rz[lo:hi], ms[lo:hi], Is[lo:hi],
+                             W[lo:hi] if has_wind else _NO_WIND3, has_wind, h, n_steps, ok[lo:hi])
+
+        for_blocks(len(X), num_threads, block)
 
     def _grid_slots(self, t0, h, n_steps):
         """Table slots (N, 2 n_steps + 1) of the RK4 stages from ``t0`` (N,) with step ``h`` if
@@ -388,7 +401,7 @@ class BirdFlier:
             return None
         return np.mod(half[:, None] + np.arange(2 * n_steps + 1), 2 * g[2])
 
-    def advance_grid(self, k0, x, u, n_steps: int, *, wind=None, mods=None) -> AdvanceResult:
+    def advance_grid(self, k0, x, u, n_steps: int, *, wind=None, mods=None, num_threads=1) -> AdvanceResult:
         """As :meth:`advance`, from grid indices ``k0`` (N,) (times t0 + k0 h, taken mod
         n_grid) with the grid step h."""
         if self._grid is None:
@@ -408,25 +421,24 @@ class BirdFlier:
             self._build_grid()
         n = self._grid[2]
         slots = np.mod(2 * k[:, None] + np.arange(2 * n_steps + 1), 2 * n)
-        return self._advance(slots, x, u, self._grid[1], n_steps, wind, mods)
+        return self._advance(slots, x, u, self._grid[1], n_steps, wind, mods, resolve_threads(num_threads))
 
-    def _advance(self, slots, x, u, h, n_steps, wind, mods):
+    def _advance(self, slots, x, u, h, n_steps, wind, mods, num_threads=1):
         N = len(x)
         A, rz = self._inputs(x, u, (N,), N)
         ms, Is = self._mods(mods, (N,), N)
-        if wind is None:
-            W, has_wind = _NO_WIND3, False
-        else:
-            W, has_wind = _k.as_arg(rk4_advance_wind(wind, N, n_steps)), True
+        W = None
+        if wind is not None:
+            W = _k.as_arg(rk4_advance_wind(wind, N, n_steps))
             if not np.all(np.isfinite(W)):
                 raise ValueError("wind must be finite")
         X = np.array(x, dtype=float, order="C")
         ok = np.empty(N, dtype=bool)
-        _k.advance_batch(self._tables.arrays, self._par, _k.as_arg(slots, np.int64), X, A, rz,
-                         ms, Is, W, has_wind, h, n_steps, ok)
+        self._kernel(_k.as_arg(slots, np.int64), X, _k.as_arg(A), _k.as_arg(rz), _k.as_arg(ms), _k.as_arg(Is),
+                     W, h, n_steps, ok, num_threads)
         return AdvanceResult(x=X, ok=ok)
 
-    def _advance_off_grid(self, t0, x, u, h, n_steps, wind, mods):
+    def _advance_off_grid(self, t0, x, u, h, n_steps, wind, mods, num_threads=1):
         """Stage times t0 + i h/2 through the float-time cache, in member chunks that fit it."""
         N = len(x)
         per = 2 * n_steps + 1
@@ -439,7 +451,7 @@ class BirdFlier:
         inv = inv.reshape(-1)
         per_chunk = max(1, self._cache_size // per)
         if len(ut) <= per_chunk:
-            return self._advance(self._tables.slots(times), x, u, h, n_steps, wind, mods)
+            return self._advance(self._tables.slots(times), x, u, h, n_steps, wind, mods, num_threads)
         A, rz = self._inputs(x, u, (N,), N)
         ms, Is = self._mods(mods, (N,), N)
         W = None if wind is None else rk4_advance_wind(wind, N, n_steps)
@@ -449,7 +461,7 @@ class BirdFlier:
             sel = np.flatnonzero((inv >= c) & (inv < c + per_chunk))
             r = self._advance(self._tables.slots(times[sel]), x[sel], np.stack((A, rz), -1)[sel],
                               h, n_steps, None if W is None else W[sel],
-                              Mods(ms[sel], Is[sel]))
+                              Mods(ms[sel], Is[sel]), num_threads)
             X[sel], ok[sel] = r.x, r.ok
         return AdvanceResult(x=X, ok=ok)
 

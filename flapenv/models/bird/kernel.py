@@ -589,7 +589,7 @@ def _finite4(x):
             and math.isfinite(x[3]))
 
 
-@njit(error_model="numpy")
+@njit(error_model="numpy", nogil=True)  # member blocks on threads (flapenv.models._threads)
 def advance_batch(tab, par, slots, X, A, rz, ms, Is, wind, has_wind, hstep, n_steps, ok):
     """``n_steps`` classical RK4 steps of size ``hstep`` in place on X (N, 4), inputs held.
 
