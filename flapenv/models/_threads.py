@@ -14,7 +14,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-__all__ = ["available_cores", "resolve_threads", "for_blocks", "MIN_BLOCK"]
+__all__ = ["available_cores", "resolve_threads", "n_blocks", "for_blocks", "MIN_BLOCK"]
 
 #: Members per block below which another thread costs more than it saves (a pool hand-off is
 #: a few µs; a hawkmoth member's decision is about 1 µs of physics per RK4 step).
@@ -53,11 +53,17 @@ def _pool(workers: int) -> ThreadPoolExecutor:
         return pool
 
 
+def n_blocks(n: int, num_threads: int) -> int:
+    """How many blocks :func:`for_blocks` cuts ``n`` members into (1: call the kernel directly,
+    without slicing; the scalar env's path)."""
+    return max(1, min(num_threads, n // MIN_BLOCK))
+
+
 def for_blocks(n: int, num_threads: int, fn) -> None:
     """Call ``fn(lo, hi)`` on contiguous blocks covering ``range(n)``, on up to ``num_threads``
     threads (the calling thread takes the first block). Exceptions are re-raised here."""
-    k = min(num_threads, max(1, n // MIN_BLOCK))
-    if k <= 1:
+    k = n_blocks(n, num_threads)
+    if k == 1:
         fn(0, n)
         return
     cuts = [n * j // k for j in range(k + 1)]

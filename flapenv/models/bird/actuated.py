@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from .._threads import for_blocks, resolve_threads
+from .._threads import for_blocks, n_blocks, resolve_threads
 from ..protocol import AdvanceResult, Mods, as_mods, check_state, count, rk4_advance_wind
 from . import kernel as _k
 from .kernel import body_wind
@@ -383,6 +383,9 @@ class BirdFlier:
         """The compiled RK4 on member blocks (in place on X and ok); ``W`` None: no wind."""
         tab, par = self._tables.arrays, self._par
         has_wind = W is not None
+        if n_blocks(len(X), num_threads) == 1:
+            _k.advance_batch(tab, par, slots, X, A, rz, ms, Is, W if has_wind else _NO_WIND3, has_wind, h, n_steps, ok)
+            return
 
         def block(lo, hi):
             _k.advance_batch(tab, par, slots[lo:hi], X[lo:hi], A[lo:hi], rz[lo:hi], ms[lo:hi], Is[lo:hi],
