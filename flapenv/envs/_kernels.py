@@ -13,7 +13,8 @@ import sys
 
 import numpy as np
 
-from ..models._jit import CACHE_ENABLED, njit
+from ..models._jit import ANNOUNCED, njit
+from ..models._jit import announce_compile as announce_compile_of
 
 
 @njit
@@ -87,42 +88,29 @@ def observe(x, k, nodes, x_ref, scale, bound, a, obs, dev):
             obs[i, n + 2 + j] = a[i, j]
 
 
-_ANNOUNCED = set()
-
-
 def announce_compile(flier: str) -> None:
     """One line on stderr when the compiled kernels of ``flier`` (and the env's own) are about
     to be compiled rather than loaded from numba's on-disk cache (first process after an
     install or an edit: tens of seconds without a word otherwise). Silent on a cache hit; the
     check reads the cache index files of the kernels an env step runs (the model's
-    ``advance_batch``, which compiles its callees with it, and this module's), milliseconds."""
-    if flier in _ANNOUNCED:
+    ``advance_batch``, which compiles its callees with it, and this module's), milliseconds.
+    A model that compiles at import (the bird) has announced itself there already."""
+    if flier in ANNOUNCED:
         return
-    _ANNOUNCED.add(flier)
     from numba.core.registry import CPUDispatcher
 
     keys = (f".{flier}", f"_{flier}")
-    cold = []
+    kernels = []
     for name, mod in list(sys.modules.items()):
         # the flier's model modules (not the studies: their kernels are not the env's) and ours
         if mod is None or not (name == __name__ or (name.startswith("flapenv.models.") and any(k in name for k in keys))):
             continue
         for attr, fn in list(vars(mod).items()):
-            if not isinstance(fn, CPUDispatcher) or getattr(fn, "__module__", None) != name or fn.signatures:
+            if not isinstance(fn, CPUDispatcher) or getattr(fn, "__module__", None) != name:
                 continue
-            if name != __name__ and attr != "advance_batch":  # the model's step kernel (its callees compile with it)
-                continue
-            index = getattr(getattr(fn, "_cache", None), "_cache_file", None)
-            try:
-                hit = index is not None and bool(index._load_index())
-            except Exception:  # an unreadable index: numba recompiles too
-                hit = False
-            if not hit:
-                cold.append(attr)
-    if cold:
-        where = "cached on disk for later processes" if CACHE_ENABLED else "kept in memory only (no writable cache)"
-        print(f"flapenv: compiling the {flier} kernels once (this can take tens of seconds; "
-              f"{where})", file=sys.stderr, flush=True)
+            if name == __name__ or attr == "advance_batch":  # the model's step kernel (its callees compile with it)
+                kernels.append(fn)
+    announce_compile_of(flier, kernels)
 
 
 def warm_up():

@@ -33,7 +33,7 @@ import math
 import numpy as np
 
 from . import _hawkmoth_kernels as gen
-from ._jit import njit
+from ._jit import announce_compile, njit
 
 __all__ = ["C_LAYOUT", "field_batch", "zy_batch", "values_batch", "jac_batch", "advance_batch"]
 
@@ -410,3 +410,7 @@ def advance_batch(row, mode, X0, T0, U, h, n_steps, W, DM, DI, C, K, Xo, ok):
         Xo[i, 3] = x3
         Xo[i, 4] = x4
         Xo[i, 5] = x5
+
+
+# imported on the first batched call (flapenv.models.hawkmoth._nb): say so if the step kernel compiles now
+announce_compile("hawkmoth", [advance_batch])

@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import functools
 import os
+import sys
 import tempfile
 import warnings
 from pathlib import Path
 
 import numba
 
-__all__ = ["njit", "CACHE_ENABLED"]
+__all__ = ["njit", "CACHE_ENABLED", "cache_hit", "announce_compile", "ANNOUNCED"]
 
 
 def _cache_writable() -> bool:
@@ -64,3 +65,30 @@ def njit(*args, **kwargs):
 
 def _njit_decorate(args, kwargs, fn):
     return numba.njit(*args, **kwargs)(fn)
+
+
+#: Fliers whose compile notice has been printed (or found unnecessary) in this process.
+ANNOUNCED: set = set()
+
+
+def cache_hit(fn) -> bool:
+    """Whether numba's on-disk cache holds ``fn`` (a dispatcher not yet compiled in this process):
+    reads the cache index only, milliseconds."""
+    index = getattr(getattr(fn, "_cache", None), "_cache_file", None)
+    try:
+        return index is not None and bool(index._load_index())
+    except Exception:  # an unreadable index: numba recompiles too
+        return False
+
+
+def announce_compile(flier: str, dispatchers) -> None:
+    """One line on stderr, once per flier and process, if any of ``dispatchers`` is about to be
+    compiled rather than loaded from the cache (tens of seconds without a word otherwise)."""
+    if flier in ANNOUNCED:
+        return
+    cold = [fn for fn in dispatchers if not fn.signatures and not cache_hit(fn)]
+    if cold:
+        ANNOUNCED.add(flier)
+        where = "cached on disk for later processes" if CACHE_ENABLED else "kept in memory only (no writable cache)"
+        print(f"flapenv: compiling the {flier} kernels once (this can take tens of seconds; {where})",
+              file=sys.stderr, flush=True)

@@ -530,3 +530,15 @@ def test_compile_notice_only_when_a_kernel_is_not_cached(tmp_path):
                          env=dict(env, NUMBA_CACHE_DIR=str(tmp_path)))
     assert out.returncode == 0, out.stderr
     assert out.stderr.count("compiling the hawkmoth kernels once") == 1 and out.stderr.count("\n") == 1, out.stderr
+    # the env's own kernels compiled first (another flier's env made before): the model's step
+    # kernel still announces itself when its module is loaded, on the first step
+    after = ("import warnings; warnings.simplefilter('ignore')\n"
+             "from flapenv.envs import _kernels\n"
+             "_kernels.warm_up(); _kernels.announce_compile('hawkmoth')\n"
+             "import sys; print('env kernels ready', file=sys.stderr, flush=True)\n"
+             "import flapenv.models._hawkmoth_numba\n")
+    out = subprocess.run([sys.executable, "-c", after], capture_output=True, text=True, cwd=root,
+                         env=dict(env, NUMBA_CACHE_DIR=str(tmp_path / "after")))
+    assert out.returncode == 0, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert lines[-2:] == ["env kernels ready", lines[-1]] and "compiling the hawkmoth kernels once" in lines[-1], lines

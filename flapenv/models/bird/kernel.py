@@ -48,7 +48,7 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import announce_compile, njit
 
 __all__ = ["pack_params", "body_wind", "as_arg", "warm_up", "f_batch", "advance_batch",
            "details_batch", "right_wing_batch", "N_DETAILS", "DETAIL_ROWS"]
@@ -719,4 +719,5 @@ def warm_up() -> None:
         right_wing_batch(tab, par, 0, 0.5, np.empty((3, nv)), np.empty((3, h)))
 
 
+announce_compile("bird", [advance_batch, f_batch])
 warm_up()
