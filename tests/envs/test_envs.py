@@ -48,7 +48,7 @@ def test_gymnasium_env_checker(env_id, render_mode):
 
 
 def test_sb3_env_checker(env_id):
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+    sb3_check_env = pytest.importorskip("stable_baselines3.common.env_checker").check_env
 
     env = gym.make(env_id)
     with warnings.catch_warnings(record=True) as rec:
@@ -340,6 +340,10 @@ def test_unknown_options_and_bad_disturbances_refused(env_id):
         gym.make(env_id, gust={"amplitude": "x"})
     with pytest.raises(TypeError, match="gust"):
         gym.make(env_id, gust={"amplitud": 1.0})
+
+
+def test_sb3_adapter_refuses_unknown_options(env_id):
+    pytest.importorskip("stable_baselines3")
     from flapenv.envs.sb3 import SB3VecEnv
 
     venv = SB3VecEnv(gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point"), seed=0)
