@@ -1,7 +1,9 @@
 """Environment throughput, with Gymnasium's CartPole-v1 timed in the same run
 (``python -m pytest -m bench -s tests/benchmarks/test_env_bench.py``).
 
-Reports env-steps/s (and wingbeats/s) for the scalar env, the native vector env at
+Reports env-steps/s (and wingbeats/s) for the scalar env (with ``action_space.sample()`` each
+step, and with the actions drawn beforehand: Gymnasium's Box sampler alone costs more than
+CartPole's whole step), the native vector env at
 N = 64, 256, 1024, SB3's ``make_vec_env(id, n_envs=4)`` (scalar envs in a DummyVecEnv) and the
 raw model (``flier.advance`` over the same simulated time), so the env's own overhead is a
 ratio measured in the same run; and the start-up time of a fresh process (warm numba cache).
@@ -51,7 +53,17 @@ def test_env_throughput(env_id):
         if term or trunc:
             env.reset()
 
-    row = {"scalar": _rate(scalar_step)}
+    # Gymnasium's Box.sample() costs ~16 µs, Discrete's ~1 µs: drawn beforehand, the env alone
+    drawn = [space.sample() for _ in range(16)]
+    j = [0]
+
+    def scalar_step_drawn():
+        _, _, term, trunc, _ = env.step(drawn[j[0] % 16])
+        j[0] += 1
+        if term or trunc:
+            env.reset()
+
+    row = {"scalar": _rate(scalar_step), "scalar, actions drawn": _rate(scalar_step_drawn)}
     for N in (64, 256, 1024):
         v = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point")
         v.reset(seed=0)
@@ -88,7 +100,7 @@ def test_report_ratios():
     if len(RESULTS) < len(IDS):
         pytest.skip("run with the throughput tests")
     cp = RESULTS["CartPole-v1"]
-    cols = ["scalar", "N=64", "N=256", "N=1024", "sb3 x4"]
+    cols = ["scalar", "scalar, actions drawn", "N=64", "N=256", "N=1024", "sb3 x4"]
     print("\n| env | " + " | ".join(cols) + " | env overhead (N=1 / N=1024) |")
     print("|---|" + "---|" * (len(cols) + 1))
     for env_id, row in RESULTS.items():
