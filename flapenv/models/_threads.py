@@ -12,7 +12,7 @@ import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
-import numpy as np
+from flapenv import checks
 
 __all__ = ["available_cores", "resolve_threads", "n_blocks", "for_blocks", "MIN_BLOCK"]
 
@@ -38,11 +38,10 @@ def resolve_threads(num_threads) -> int:
         if num_threads == "auto":
             return available_cores()
         raise ValueError(f"num_threads must be an integer >= 1 or 'auto', got {num_threads!r}")
-    if isinstance(num_threads, (bool, np.bool_)) or not isinstance(num_threads, (int, np.integer)):
-        raise TypeError(f"num_threads must be an integer >= 1 or 'auto', got {type(num_threads).__name__}")
-    if num_threads < 1:
-        raise ValueError(f"num_threads must be an integer >= 1 or 'auto', got {num_threads}")
-    return int(num_threads)
+    try:
+        return checks.integer("num_threads", num_threads, lo=1)
+    except (TypeError, ValueError) as e:
+        raise type(e)(f"{e}; or 'auto'") from None
 
 
 def _pool(workers: int) -> ThreadPoolExecutor:
