@@ -325,6 +325,23 @@ def add_no_progress(ap):
     ap.add_argument("--no-progress", action="store_true", help="no progress bar and no progress lines")
 
 
+def threads_type(text: str):
+    """argparse ``type``: ``auto`` or an integer >= 1 (the envs' ``num_threads``)."""
+    if text == "auto":
+        return text
+    return integer_type(1)(text)
+
+
+threads_type.__name__ = "threads"
+
+
+def add_threads(ap, *, default="auto", help: Optional[str] = None):
+    """``--threads N|auto`` -> ``args.threads``: the native vector envs' ``num_threads``."""
+    ap.add_argument("--threads", type=threads_type, default=default, metavar="N|auto",
+                    help=help or "threads the episodes' physics is split over (results are identical for "
+                                 "any count; auto: the cores this process may use)")
+
+
 def add_timesteps(ap, *, default=None, help: Optional[str] = None):
     """``--timesteps N`` (>= 1) -> ``args.timesteps``."""
     ap.add_argument("--timesteps", type=integer_type(1), default=default, metavar="N",

@@ -81,7 +81,7 @@ def t_interval(values, confidence=0.95):
 
 
 def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=None, near=0.5,
-                        max_episode_steps=None, record=0, name=None):
+                        max_episode_steps=None, record=0, name=None, num_threads=1):
     """Run ``n_episodes`` seeded episodes (one batched vector env, member ``i`` seeded
     ``seed + i``) of ``policy`` (any object with ``predict(obs, deterministic=True)``
     returning ``(actions, state)`` for a batch of observations) and summarise them.
@@ -106,13 +106,14 @@ def evaluate_controller(policy, env_id, n_episodes=100, seed=0, *, env_kwargs=No
     (:func:`policy_actions`).
 
     The deviation cost and the decision interval are those of the env's
-    :class:`~flapenv.envs.control.ControlModel`.
+    :class:`~flapenv.envs.control.ControlModel`. ``num_threads``: the vector env's (the
+    physics split over threads; the results do not depend on it).
     """
     env_kwargs = dict(env_kwargs or {})
     spec = gym.spec(env_id)
     steps = int(max_episode_steps or spec.max_episode_steps)
     venv = gym.make_vec(env_id, num_envs=n_episodes, vectorization_mode="vector_entry_point",
-                        max_episode_steps=steps + 1, **env_kwargs)
+                        max_episode_steps=steps + 1, num_threads=num_threads, **env_kwargs)
     check = getattr(policy, "check_compatible", None)
     if check is not None:
         try:

@@ -415,6 +415,7 @@ def build_parser():
     cli.add_out(ap, kind="dir", help="directory for the figures (multipliers, trajectories, gain sweep)")
     cli.add_json(ap)
     cli.add_no_progress(ap)
+    cli.add_threads(ap)
     rows = (*controllers.names("classical"), "agents")  # read now: a controller registered later is a row too
     ap.add_argument("--controllers", nargs="+", default=list(rows), choices=rows,
                     help="which rows to run (default: all): the classical controllers of controllers.registry, "
@@ -535,7 +536,8 @@ def main(argv=None):
                 bar.set_description(f"{alias}: {label}, {sc}")
                 if sc == "frequency":
                     per_f = _frequency.frequency_scenario(env_id, args.episodes, episode_seeds[0],
-                                                          controller=specs.get(key), policy=pols[0])
+                                                          controller=specs.get(key), policy=pols[0],
+                                                          num_threads=args.threads)
                     res_env[key][sc] = {f"x{f:g}": {k: r[k] for k in (*POOLED, *POOLED.values(), *CONSTRAINT_KEYS)
                                                     if k in r} for f, r in per_f.items()}
                     lines += [(env_id, label, f"frequency {f:g}x", r) for f, r in per_f.items()]
@@ -549,7 +551,8 @@ def main(argv=None):
                             per_run.append(evaluate_controller(pol, env_id, args.episodes, seed=es,
                                                                env_kwargs=SCENARIOS[sc][alias],
                                                                record=1 if sc == "nominal" else 0,
-                                                               name=who.get(id(pol), label)))
+                                                               name=who.get(id(pol), label),
+                                                               num_threads=args.threads))
                             sources.append({"source": getattr(pol, "source", None), "episode_seed": es})
                             bar.update(1)
                 except PolicyError as exc:  # this row fails; the others are still evaluated and reported

@@ -41,7 +41,7 @@ def _model(env_id, factor):
         env.close()
 
 
-def frequency_scenario(env_id, episodes, seed, *, controller=None, policy=None, factors=FACTORS):
+def frequency_scenario(env_id, episodes, seed, *, controller=None, policy=None, factors=FACTORS, num_threads=1):
     """Seeded episodes of one controller at each factor.
 
     ``controller``: a :class:`controllers.registry` entry (re-designed per factor); else
@@ -51,7 +51,7 @@ def frequency_scenario(env_id, episodes, seed, *, controller=None, policy=None, 
     for f in factors:
         kw = {"frequency_factor": float(f)}
         pol = controller.build(_model(env_id, f)) if controller is not None else policy
-        out[float(f)] = evaluate_controller(pol, env_id, episodes, seed=seed, env_kwargs=kw)
+        out[float(f)] = evaluate_controller(pol, env_id, episodes, seed=seed, env_kwargs=kw, num_threads=num_threads)
     return out
 
 

@@ -97,6 +97,15 @@ def test_deprecated_spellings_still_work_with_a_note(capsys, tmp_path):
     assert "use --episode-seed" in capsys.readouterr().err
 
 
+def test_threads_option_takes_auto_or_a_positive_integer():
+    ap = _module("python -m controllers.evaluate").build_parser()
+    assert ap.parse_args([]).threads == "auto"
+    assert ap.parse_args(["--threads", "2"]).threads == 2
+    for bad in ("0", "-1", "two", "1.5", "all"):
+        with pytest.raises(SystemExit):
+            ap.parse_args(["--threads", bad])
+
+
 def test_parse_seeds_and_sets():
     assert cli.parse_seeds(["0-2", "5,9", 11]) == (0, 1, 2, 5, 9, 11)
     for bad in (["x"], ["3-1"], ["-1"], [2**31]):

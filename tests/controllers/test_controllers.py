@@ -68,6 +68,17 @@ def test_lqr_succeeds_where_open_loop_fails(hawkmoth):
     assert open_["mean_time_in_envelope_s"] < closed["mean_time_in_envelope_s"]
 
 
+def test_evaluation_is_the_same_on_any_number_of_threads(hawkmoth):
+    task, maps, Q, R = hawkmoth
+    pol = LinearPolicy.from_design(floquet_lqr(maps, Q, R), task)
+    one = evaluate_controller(pol, flapenv.HAWKMOTH_ID, 40, seed=5, record=2)
+    two = evaluate_controller(pol, flapenv.HAWKMOTH_ID, 40, seed=5, record=2, num_threads=2)
+    assert one.keys() == two.keys()
+    for k in one:
+        np.testing.assert_array_equal(np.asarray(one[k], dtype=object if k == "trajectories" else None),
+                                      np.asarray(two[k], dtype=object if k == "trajectories" else None), err_msg=k)
+
+
 @pytest.fixture(scope="module", params=["hawkmoth", "bird"])
 def designs(request):
     import gymnasium as gym
