@@ -22,6 +22,9 @@ MIN_BLOCK = 16
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}
 _LOCK = threading.Lock()
+# a forked child has none of its parent's threads: its pools would queue work for nobody
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_POOLS.clear)
 
 
 def available_cores() -> int:

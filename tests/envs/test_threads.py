@@ -1,5 +1,8 @@
 """Members split over threads: bit-identical results for any thread count, checked arguments."""
 
+import multiprocessing as mp
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -93,3 +96,30 @@ def test_blocks_cover_the_batch_once_and_errors_surface():
 
     with pytest.raises(RuntimeError, match="block failed"):
         for_blocks(N, 3, fail)
+
+
+def _blocks_in_child(q):
+    seen = np.zeros(N, int)
+
+    def mark(lo, hi):
+        seen[lo:hi] += 1
+
+    for_blocks(N, 3, mark)
+    q.put(bool((seen == 1).all()))
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="fork start method")
+def test_a_forked_child_gets_its_own_threads():
+    import time
+
+    for _ in range(5):  # the parent's pool exists before the fork, every worker has served ...
+        for_blocks(N, 3, lambda lo, hi: time.sleep(0.01))
+    time.sleep(0.2)  # ... and is idle: a child reusing the pool would wait for threads it does not have
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_blocks_in_child, args=(q,))
+    p.start()
+    p.join(timeout=30)
+    if p.exitcode is None:
+        p.kill()
+    assert p.exitcode == 0 and q.get(timeout=5), "the child's blocks did not run"
