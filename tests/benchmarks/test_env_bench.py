@@ -35,6 +35,20 @@ def _rate(fn, min_s=1.5):
     return n / (time.perf_counter() - t0)
 
 
+def _vector_rate(env_id, N, **kw):
+    """env-steps/s of the native vector env with N members (eight action batches drawn once)."""
+    v = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", **kw)
+    v.reset(seed=0)
+    acts = [v.action_space.sample() for _ in range(8)]
+    i = [0]
+
+    def vstep():
+        v.step(acts[i[0] % 8])
+        i[0] += 1
+
+    return _rate(vstep) * N, v
+
+
 def _beats(env_id):
     if env_id == "CartPole-v1":
         return None
@@ -65,16 +79,7 @@ def test_env_throughput(env_id):
 
     row = {"scalar": _rate(scalar_step), "scalar, actions drawn": _rate(scalar_step_drawn)}
     for N in (64, 256, 1024):
-        v = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point")
-        v.reset(seed=0)
-        acts = [v.action_space.sample() for _ in range(8)]
-        i = [0]
-
-        def vstep():
-            v.step(acts[i[0] % 8])
-            i[0] += 1
-
-        row[f"N={N}"] = _rate(vstep) * N
+        row[f"N={N}"] = _vector_rate(env_id, N)[0]
     from stable_baselines3.common.env_util import make_vec_env
 
     sb = make_vec_env(env_id, n_envs=4, seed=0)
@@ -122,19 +127,11 @@ def test_thread_scaling(env_id):
     counts = sorted({1, 2, available_cores()})
     rows = {}
     for k in counts:
-        v = gym.make_vec(env_id, num_envs=1024, vectorization_mode="vector_entry_point", num_threads=k)
-        v.reset(seed=0)
-        acts = [v.action_space.sample() for _ in range(8)]
-        i = [0]
-
-        def vstep():
-            v.step(acts[i[0] % 8])
-            i[0] += 1
-
+        env_rate, v = _vector_rate(env_id, 1024, num_threads=k)
         core = v.unwrapped.core
         X, U, T, ones = core.x.copy(), np.tile(core.task.u_trim, (1024, 1)), core.t_abs(), np.ones(1024)
         raw = _rate(lambda: core.task.flier.advance_raw(T, X, U, core.h, core.m, None, ones, ones, k)) * 1024
-        rows[k] = (_rate(vstep) * 1024, raw)
+        rows[k] = (env_rate, raw)
     print(f"\n{env_id}, N = 1024, {available_cores()} cores: " + "; ".join(
         f"{k} thread(s) {env:,.0f} env-steps/s ({env / rows[1][0]:.2f}×), physics {raw:,.0f} ({raw / rows[1][1]:.2f}×)"
         for k, (env, raw) in rows.items()))
