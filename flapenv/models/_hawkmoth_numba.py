@@ -15,9 +15,10 @@ Calling convention (all arrays float64, C-contiguous; the Python wrappers in
   sign, 2 = σ frozen at ``IN[i, 6]`` (dσ/dφ̇ = 0).
 * ``C``: ``[m_b, m_b g, I_yb, ω, n, β_b]`` (:data:`C_LAYOUT`); ``K``: the generated constants.
 * Every function is ``njit`` through :mod:`flapenv.models._jit` (on-disk cache where writable,
-  no fastmath, no prange; the batched entry points release the GIL so that
-  :func:`flapenv.models._threads.for_blocks` can run member blocks on threads). Per-member helpers that take arrays never allocate and are compiled
-  with ``_nrt=False``: no atomic reference counting of their array arguments on every call.
+  no fastmath, no prange; the batched step kernel releases the GIL so that
+  :func:`flapenv.models._threads.for_blocks` can run member blocks on threads). Per-member
+  helpers that take arrays never allocate and are compiled with ``_nrt=False``: no atomic
+  reference counting of their array arguments on every call.
 * Per member ``i``: state ``X[i]`` (6) and inputs ``IN[i]`` = (t, U1, U2, w_gust, δ_m, δ_I, σ):
   time, torque amplitudes of τ = U1 cos ωt + U2 sin ωt, vertical gust [m/s, down] (the
   aerodynamics sees w − w_gust, everything else the inertial w), additive body-mass and

@@ -67,7 +67,7 @@ def _njit_decorate(args, kwargs, fn):
     return numba.njit(*args, **kwargs)(fn)
 
 
-#: Fliers whose compile notice has been printed (or found unnecessary) in this process.
+#: Fliers whose compile notice has been printed in this process.
 ANNOUNCED: set = set()
 
 

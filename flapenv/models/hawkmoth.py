@@ -95,7 +95,7 @@ from scipy.special import beta as _beta_fn
 
 from flapenv.checks import is_number, number
 
-from ._threads import MIN_BLOCK, for_blocks, n_blocks, resolve_threads
+from ._threads import for_blocks, n_blocks, resolve_threads
 from .protocol import AdvanceResult, as_mods, batch_inputs, check_state, count, rk4_advance_wind
 
 __all__ = [
@@ -1301,16 +1301,8 @@ class HawkmothFlier:
         ``x`` (N, 6), ``u`` (N, 2), ``mass_scale``, ``inertia_scale`` (N,), ``wind``
         (N, n_steps, 2) or None, all float64 and C-contiguous, ``num_threads`` a positive int;
         returns ``(x, ok)``."""
-        n = x.shape[0]
         if wind is None:
-            wind = self._zero_wind(n, n_steps)
-        if num_threads == 1 or n < 2 * MIN_BLOCK:  # the scalar env's path: no slicing, no pool
-            row, mode, K, C = self.params._kernel_data
-            xo = np.empty((n, 6))
-            ok = np.empty(n, dtype=np.bool_)
-            _nb().advance_batch(row, mode, x, t0, u, h, n_steps, wind, mass_scale - 1.0, inertia_scale - 1.0, C, K,
-                                xo, ok)
-            return xo, ok
+            wind = self._zero_wind(x.shape[0], n_steps)
         return self._advance_blocks(t0, x, u, h, n_steps, wind, mass_scale - 1.0, inertia_scale - 1.0, num_threads)
 
     def _advance_blocks(self, t0, x, u, h, n_steps, w, dm, di, num_threads):
@@ -1319,7 +1311,7 @@ class HawkmothFlier:
         xo = np.empty((n, 6))
         ok = np.empty(n, dtype=np.bool_)
         kernel = _nb().advance_batch
-        if n_blocks(n, num_threads) == 1:
+        if n_blocks(n, num_threads) == 1:  # the scalar env's path: no slicing, no pool
             kernel(row, mode, x, t0, u, h, n_steps, w, dm, di, C, K, xo, ok)
             return xo, ok
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import flapenv
-from flapenv.models._threads import MIN_BLOCK, available_cores, for_blocks, resolve_threads
+from flapenv.models._threads import MIN_BLOCK, available_cores, for_blocks, n_blocks, resolve_threads
 from flapenv.models.protocol import Mods
 
 N = 5 * MIN_BLOCK + 3  # blocks of unequal length for 2 and 3 threads
@@ -36,6 +36,7 @@ def test_advance_is_bit_identical_for_any_thread_count(env_id):
     mods = Mods(rng.uniform(0.9, 1.1, N), rng.uniform(0.9, 1.1, N))
     ref = flier.advance(t0, x, u, h, n_steps, wind=wind, mods=mods)
     assert ref.ok[4:].all()  # the comparison below is not all frozen members
+    assert n_blocks(N, 2) == 2 and n_blocks(N, 3) == 3  # the runs below really are cut
     for threads in (2, 3, "auto"):
         r = flier.advance(t0, x, u, h, n_steps, wind=wind, mods=mods, num_threads=threads)
         np.testing.assert_array_equal(r.x, ref.x)
@@ -59,6 +60,7 @@ def test_vector_env_trajectories_equal_across_thread_counts(env_id):
         env.close()
         return out
 
+    assert n_blocks(2 * MIN_BLOCK + 1, 2) == 2  # two blocks on two threads, not one
     ref = run(1)
     for a, b in zip(run(2), ref):
         np.testing.assert_array_equal(a, b)
